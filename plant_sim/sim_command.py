@@ -126,14 +126,10 @@ def run(args) -> int:
     if faults:
         runner.faults = FaultInjector(faults, runner.codec, args.seed)
     if not args.quiet and duration > 20:
-
-        def progress(t, total):
-            print(f"\r  t = {t:7.1f} / {total:.0f} s", end="", file=sys.stderr, flush=True)
-
-        runner.progress = progress
+        runner.progress = _progress_printer(sys.stderr)
     _interrupt_on_signals()
     result = runner.run(duration)
-    if runner.progress:
+    if runner.progress and sys.stderr.isatty():
         print("\r" + " " * 40 + "\r", end="", file=sys.stderr)
     report = build_report(result, cfg, scenario.name)
     if faults:
@@ -154,6 +150,25 @@ def run(args) -> int:
         )
         return 130
     return 0
+
+
+def _progress_printer(stream):
+    """On a terminal one line rewritten in place; into a file or pipe a whole line at each
+    tenth of the run, so a log of the run reads line by line."""
+    if stream.isatty():
+
+        def progress(t, total):
+            print(f"\r  t = {t:7.1f} / {total:.0f} s", end="", file=stream, flush=True)
+
+        return progress
+    next_t = [0.0]
+
+    def progress_lines(t, total):
+        if t >= next_t[0]:
+            print(f"  t = {t:7.1f} / {total:.0f} s", file=stream, flush=True)
+            next_t[0] = t + total / 10.0
+
+    return progress_lines
 
 
 def _interrupt_on_signals() -> None:

@@ -14,6 +14,7 @@ import subprocess
 import sys
 import textwrap
 import time
+from pathlib import Path
 
 import cantools
 import pytest
@@ -60,6 +61,42 @@ def test_executive_keeps_absolute_deadlines_and_counts_skipped_cycles():
     assert s["compute_max_ms"] == pytest.approx(25.0, abs=1e-6)
     assert s["clock_reads_per_cycle"] == pytest.approx(2.0, abs=0.01)
     assert percentile([1.0, 2.0, 3.0, 4.0], 50) == 2.0
+
+
+def test_late_cycles_are_recorded_and_matched_against_an_idle_loop():
+    """Late wake-ups and overruns are kept with their deadlines on the monotonic clock, so the
+    benchmark can tell a stall that an idle loop beside the node shared (the machine's) from
+    one of the node's own."""
+    now = [100.0]
+    n = [0]
+
+    def cycle(t):
+        n[0] += 1
+        now[0] += 0.025 if n[0] == 3 else 0.001  # the third cycle overruns by itself
+
+    def sleep(s):
+        now[0] += s + (0.007 if n[0] == 5 else 0.0)  # wake-up for 70 ms: 7 ms late
+
+    ex = CyclicExecutive(0.01, cycle, clock=lambda: now[0], sleep=sleep, manage_gc=False)
+    events = ex.run(0.1).summary()["late_events"]
+    assert [(round(d - 100.0, 3), k) for d, _lat, _c, k in events] == [(0.02, 2), (0.07, 0)]
+    assert events[1][1] == pytest.approx(0.007)
+
+    bench = _load_tool("bench_realtime")
+    node = {"late_events": [[10.0, 0.030, 0.001, 3], [20.0, 0.001, 0.025, 2]]}
+    idle = {"late_events": [[10.005, 0.028, 0.0, 2]]}  # the first stall, seen by both
+    assert bench.shared_stalls(node, idle) == (2, 1)
+    assert bench.shared_stalls(node, None) == (2, 0)
+
+
+def _load_tool(name: str):
+    import importlib.util
+
+    path = Path(__file__).resolve().parents[1] / "tools" / f"{name}.py"
+    spec = importlib.util.spec_from_file_location(name, path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
 
 
 def test_executive_real_clock_stop_and_ring():

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -87,14 +88,72 @@ def bench_native(cycle_ms: float, duration: float, rt_priority: int | None) -> d
     from tcu.config import load_config
 
     cfg = load_config(overrides=[f"tcu.cycle_ms={cycle_ms}"])
-    res = run_realtime_closed_loop(
-        cfg, "demo", duration, plant_cycle_ms=cycle_ms, rt_priority=rt_priority
-    )
-    return {"tcu": res["tcu"], "plant": res["plant"], "max_gear": res["max_gear"]}
+    with tempfile.TemporaryDirectory() as tmp:
+        wj = Path(tmp) / "idle.json"
+        witness = subprocess.Popen(witness_cmd(cycle_ms, duration, rt_priority, wj), cwd=ROOT)
+        res = run_realtime_closed_loop(
+            cfg, "demo", duration, plant_cycle_ms=cycle_ms, rt_priority=rt_priority
+        )
+        witness.wait()
+        idle = json.loads(wj.read_text()) if wj.exists() else None
+    return {"tcu": res["tcu"], "plant": res["plant"], "idle": idle, "max_gear": res["max_gear"]}
+
+
+def uml_host_wrapper(fifo: int | None, nice: int | None, cpus: str | None) -> list[str]:
+    """The host command prefix the UML guest runs under (it applies to all its host processes):
+    ``chrt -f N`` (SCHED_FIFO), ``nice -n N``, ``taskset -c CPUS``."""
+    wrap = []
+    if cpus:
+        wrap += ["taskset", "-c", cpus]
+    if nice is not None:
+        wrap += ["nice", "-n", str(nice)]
+    if fifo:
+        wrap += ["chrt", "-f", str(fifo)]
+    return wrap
+
+
+# The witness: the same cyclic executive with nothing to do, run beside the nodes (natively
+# as a process of its own, in UML as a third process in the guest). Its late wake-ups are
+# what the operating system alone gives; an overrun of a node that falls on one of them is
+# the machine's, not the node's.
+IDLE_LOOP = (
+    "import json, sys; from tcu.realtime.cyclic_executive import CyclicExecutive; "
+    "period, duration = float(sys.argv[1]), float(sys.argv[2]); "
+    "prio, out = sys.argv[3], sys.argv[4]; "
+    "ex = CyclicExecutive(period, lambda t: None, rt_priority=int(prio) or None); "
+    "st = ex.run(duration); open(out, 'w').write(json.dumps(st.summary()))"
+)
+
+
+def witness_cmd(cycle_ms: float, duration: float, rt_priority: int | None, out: Path) -> list:
+    return [
+        sys.executable,
+        "-c",
+        IDLE_LOOP,
+        str(cycle_ms / 1000.0),
+        str(duration),
+        str(rt_priority or 0),
+        str(out),
+    ]
+
+
+def shared_stalls(node: dict, idle: dict | None, margin_s: float = 0.001) -> tuple[int, int]:
+    """(late cycles that overran, how many of them overlap a late wake-up of the idle loop
+    running beside the node on the same clock). A stall both share is the machine's."""
+    events = [e for e in node.get("late_events", []) if e[3] > 0]
+    if idle is None:
+        return len(events), 0
+    spans = [(d, d + lat) for d, lat, _c, _k in idle.get("late_events", [])]
+    shared = 0
+    for d, lat, comp, _k in events:
+        a, b = d - margin_s, d + lat + comp + margin_s
+        if any(s0 < b and s1 > a for s0, s1 in spans):
+            shared += 1
+    return len(events), shared
 
 
 def bench_uml(
-    cycle_ms: float, duration: float, rt_priority: int | None = None, host_fifo: int | None = None
+    cycle_ms: float, duration: float, rt_priority: int | None = None, host_wrap: list[str] = ()
 ) -> dict | None:
     vcan_run = ROOT / "tools" / "vcan-run"
     if not vcan_run.exists():
@@ -112,24 +171,24 @@ def bench_uml(
     tcu = "import sys; from tcu.cli import main; sys.exit(main(sys.argv[1:]))"
     plant = "import sys; from plant_sim.cli import main; sys.exit(main(sys.argv[1:]))"
     with tempfile.TemporaryDirectory() as tmp:
-        tj, pj = Path(tmp) / "tcu.json", Path(tmp) / "plant.json"
+        tj, pj, wj = Path(tmp) / "tcu.json", Path(tmp) / "plant.json", Path(tmp) / "idle.json"
+        witness = shlex.join(witness_cmd(cycle_ms, duration, rt_priority, wj))
         script = textwrap.dedent(
             f"""
             cd {ROOT}
             {py} -c '{plant}' run -i socketcan -c vcan0 --cycle-ms {cycle_ms} --quiet {rt} \\
                 --wait-tcu 60 --duration {duration + 60} --stats-json {pj} & P=$!
+            {witness} & W=$!
             {py} -c '{tcu}' run -i socketcan -c vcan0 --set tcu.cycle_ms={cycle_ms} \\
                 --duration {duration} --stats-json {tj} --quiet {rt}
             R=$?
-            kill -TERM $P; wait $P
+            kill -TERM $P; wait $P; wait $W
             exit $R
             """
         )
-        # --uml-host-fifo: the UML guest itself (all its host processes) under SCHED_FIFO.
-        chrt = ["chrt", "-f", str(host_fifo)] if host_fifo else []
         res = subprocess.run(
             [
-                *chrt,
+                *host_wrap,
                 py,
                 str(vcan_run),
                 "--timeout",
@@ -146,7 +205,8 @@ def bench_uml(
             print(f"uml run failed (exit {res.returncode}):\n{res.stderr}", file=sys.stderr)
             return None
         t, p = json.loads(tj.read_text()), json.loads(pj.read_text())
-    return {"tcu": t, "plant": p, "max_gear": t.get("max_gear"), "vcan_mode": mode}
+        idle = json.loads(wj.read_text()) if wj.exists() else None
+    return {"tcu": t, "plant": p, "idle": idle, "max_gear": t.get("max_gear"), "vcan_mode": mode}
 
 
 def main(argv=None) -> int:
@@ -164,10 +224,22 @@ def main(argv=None) -> int:
         metavar="N",
         help="run the UML guest under host SCHED_FIFO priority N (chrt; needs root)",
     )
+    ap.add_argument(
+        "--uml-host-nice",
+        type=int,
+        metavar="N",
+        help="run the UML guest at host nice N (negative needs root)",
+    )
+    ap.add_argument(
+        "--uml-host-cpus",
+        metavar="LIST",
+        help="pin the UML guest's host processes to these CPUs (taskset -c LIST)",
+    )
     ap.add_argument("--json", metavar="FILE", help="write all figures as JSON")
     args = ap.parse_args(argv)
     cycles = [float(c) for c in args.cycles.split(",") if c.strip()]
     results = []
+    host_wrap = uml_host_wrapper(args.uml_host_fifo, args.uml_host_nice, args.uml_host_cpus)
     print(header(), flush=True)
     for c in cycles:
         runs = []
@@ -177,7 +249,7 @@ def main(argv=None) -> int:
             runs.append(
                 (
                     "uml",
-                    lambda c=c: bench_uml(c, args.duration, args.rt_priority, args.uml_host_fifo),
+                    lambda c=c: bench_uml(c, args.duration, args.rt_priority, host_wrap),
                 )
             )
         for mode, fn in runs:
@@ -192,7 +264,17 @@ def main(argv=None) -> int:
             label = "native" if mode == "native" else ("uml" if r["vcan_mode"] == "uml" else "vcan")
             for node in ("tcu", "plant"):
                 print(row(label, c, node, r[node]))
-            print(f"{'':<6}  {'':>5}  max gear reached by the TCU: {r['max_gear']}", flush=True)
+            if r["idle"] is not None:
+                print(row(label, c, "idle", r["idle"]))
+            shares = []
+            for node in ("tcu", "plant"):
+                n, shared = shared_stalls(r[node], r["idle"])
+                shares.append(f"{node} {n} overran ({shared} while the idle loop stalled)")
+            print(
+                f"{'':<6}  {'':>5}  max gear reached by the TCU: {r['max_gear']}; "
+                "late cycles: " + ", ".join(shares),
+                flush=True,
+            )
             results.append({"mode": label, "cycle_ms": c, **r})
     if args.json:
         Path(args.json).write_text(json.dumps(results, indent=2) + "\n")

@@ -63,6 +63,9 @@ def percentile(sorted_values, p: float) -> float:
     return sorted_values[k]
 
 
+MAX_LATE_EVENTS = 1000
+
+
 class CycleStats:
     """Timing of a cyclic run: ring buffers of lateness and compute time, plus totals."""
 
@@ -88,6 +91,10 @@ class CycleStats:
         self.sleeps = 0
         self.wall_s = 0.0
         self.rt_policy = "SCHED_OTHER"
+        # Late cycles (woken more than half a period late, or overrun): monotonic deadline,
+        # lateness, compute time (s) and the deadlines skipped; the first MAX_LATE_EVENTS
+        # only. Other processes' events on the same clock can be matched against them.
+        self.late_events: list[tuple[float, float, float, int]] = []
 
     def record(self, lateness: float, compute: float) -> None:
         i = self.n % self.capacity
@@ -99,6 +106,10 @@ class CycleStats:
             self.max_lateness = lateness
         if compute > self.max_compute:
             self.max_compute = compute
+
+    def note_late(self, deadline: float, lateness: float, compute: float, skipped: int) -> None:
+        if len(self.late_events) < MAX_LATE_EVENTS:
+            self.late_events.append((deadline, lateness, compute, skipped))
 
     def _recent(self, buf: array, last: int | None) -> list[float]:
         n = min(self.n, self.capacity)
@@ -149,6 +160,7 @@ class CycleStats:
             "wall_s": self.wall_s,
             "sched": self.rt_policy,
             "samples": min(self.n, self.capacity),
+            "late_events": [list(e) for e in self.late_events],
         }
 
     def format(self, name: str = "") -> str:
@@ -258,6 +270,7 @@ class CyclicExecutive:
             _gc_acquire()
         gc_every = self.gc_every
         since_gc = 0
+        half_period = 0.5 * period
         n_end = math.inf if duration_s is None else max(1, math.ceil(duration_s / period - 1e-9))
         try:
             now = clock()
@@ -283,8 +296,11 @@ class CyclicExecutive:
                     # Deadlines already behind us are skipped, not run late in a burst.
                     k_next = int((end - t0) / period) + 1
                     st.overruns += k_next - k
+                    st.note_late(deadline, now - deadline, end - now, k_next - k)
                     k = k_next
                 else:
+                    if now - deadline > half_period:
+                        st.note_late(deadline, now - deadline, end - now, 0)
                     since_gc += 1
                     if (
                         self.manage_gc
