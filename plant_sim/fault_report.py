@@ -86,10 +86,13 @@ def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[di
                 break
         after = t >= t0 - 1e-9
         reaction, t_react = None, None
-        safe = after & (phase == int(Phase.SAFE_OPEN))
-        limp = after & np.isin(
-            mode, (int(DriveMode.LIMP_ODD), int(DriveMode.LIMP_EVEN), int(DriveMode.SAFE))
-        )
+        # A reaction is a state entered at or after the injection: a SAFE_OPEN or a degraded
+        # mode that an earlier fault had already brought about is not this fault's reaction.
+        safe_state = phase == int(Phase.SAFE_OPEN)
+        safe = after & safe_state & ~np.concatenate(([False], safe_state[:-1]))
+        degraded = (int(DriveMode.LIMP_ODD), int(DriveMode.LIMP_EVEN), int(DriveMode.SAFE))
+        limp_state = np.isin(mode, degraded)
+        limp = after & limp_state & (mode != np.concatenate(([np.nan], mode[:-1])))
         if safe.any():
             t_react, reaction = float(t[np.argmax(safe)]), "both clutches open (SAFE_OPEN)"
         if limp.any():
@@ -103,6 +106,10 @@ def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[di
             moved = after & (np.abs(corr - corr[i0]) > 0.05)
             if moved.any():
                 t_react, reaction = float(t[np.argmax(moved)]), "friction adaptation"
+        if reaction is None and after.any() and (safe_state | limp_state)[np.argmax(after)]:
+            i0 = int(np.argmax(after))
+            state = "SAFE_OPEN" if safe_state[i0] else DriveMode(int(mode[i0])).name
+            t_react, reaction = t0, f"already {state} (an earlier fault's reaction)"
         if reaction is None and det is not None:
             t_react, reaction = det[0], "DTC only (no degraded mode needed)"
         out.append(

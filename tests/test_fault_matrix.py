@@ -122,3 +122,42 @@ def test_over_temperature_protection_stops_slip_heating_before_350c():
     assert tr["cl1_temp_c"].max() < 350.0
     keys = {e.name for e in runner.controller.supervisor.events if e.kind == "test_failed"}
     assert "cl1_over_temperature_warning" in keys
+
+
+def test_critical_temperature_stops_slip_heating_which_heats_without_it():
+    """The forced action itself: a launch up a 15 % grade at 320 °C (above critical) heats
+    CL1 by ~16 K with the thermal limits out of reach; with them the launch clutch stops
+    slipping and CL1 does not heat at all."""
+
+    def launch(extra):
+        cfg = load_config(
+            overrides=[
+                *("plant.clutch.initial_temp_c=320", "tcu.thermal.housing_temp_c=60"),
+                *("road.grade_pct=15", "vehicle.mass_kg=2400", *extra),
+            ]
+        )
+        runner = LockstepRunner(cfg, load_scenario("hill"))
+        runner.controller.thermal.temp_c = [320.0, 320.0]
+        tr = {k: np.asarray(v, float) for k, v in runner.run(20.0).trace.items()}
+        names = {e.name for e in runner.controller.supervisor.events if e.kind == "test_failed"}
+        return tr["cl1_temp_c"].max(), names
+
+    unprotected, names = launch(["tcu.thermal.warn_c=590", "tcu.thermal.critical_c=600"])
+    assert unprotected > 330.0 and "cl1_over_temperature_critical" not in names
+    protected, names = launch([])
+    assert "cl1_over_temperature_critical" in names
+    assert protected < 320.5
+
+
+def test_each_fault_gets_its_own_reaction_not_an_earlier_faults():
+    specs = ["sensor_stuck:InputShaft1Speed@2.0", "roller_stuck:cl2@4.0"]
+    faults = [parse_fault(s, set(CODEC.messages), SIGNALS) for s in specs]
+    runner = LockstepRunner(load_config(), load_scenario("wot"))
+    runner.faults = FaultInjector(faults, runner.codec)
+    res = runner.run(12.0)
+    first, second = fault_entries(faults, runner.controller.supervisor.events, res.trace)
+    assert first["reaction"] == "limp home: LIMP_EVEN", first
+    # the odd half already locked out: the stuck CL2 roller's reaction comes after its
+    # detection, it is not the LIMP_EVEN that was there when it was injected
+    assert second["reaction"] != "limp home: LIMP_EVEN", second
+    assert second["t_detected"] is not None and second["reaction_latency_s"] > 0.0, second
