@@ -137,9 +137,14 @@ def test_mangled_log_exact_counts_and_line_numbers(mangled: Path) -> None:
     assert by_line[30].data == b"\x00\x11\x22"
     assert by_line[32].channel == "can1" and by_line[32].data == b"\xaa"
     assert by_line[33].data == bytes(range(1, 9))
-    # file order is kept, even though line 32 goes back in time
-    assert [f.timestamp_s for f in frames][5] < frames[4].timestamp_s
-    assert [n for n, _ in stats.backwards_jumps] == [32]
+    # file order is kept; line 32 goes back in time and line 33 carries on where line 30
+    # was: a glitch, held at the previous time
+    assert frames[5].line_no == 32 and frames[5].timestamp_s == frames[4].timestamp_s
+    assert [(n, k) for n, _, k in stats.backwards_jumps] == [(32, "glitch")]
+    assert stats.backwards_jumps[0][1] == pytest.approx(0.00235, abs=1e-6)
+    assert stats.timestamps_back["glitch"] == 1 and stats.timestamps_back["step"] == 0
+    times = [f.timestamp_s for f in frames]
+    assert times == sorted(times)
     assert stats.first_timestamp_s == frames[0].timestamp_s
     assert stats.last_timestamp_s == frames[-1].timestamp_s
 
@@ -210,11 +215,104 @@ def test_cut_timestamp_in_last_line_is_truncation(tmp_path: Path) -> None:
     assert len(frames) == 1 and stats.skipped == _counts(truncated_last_line=1)
 
 
-def test_last_line_without_newline_that_parses_is_yielded(tmp_path: Path) -> None:
+def test_last_line_without_newline_is_truncated_even_when_it_parses(tmp_path: Path) -> None:
+    # candump and python-can end every line with a newline: a last line without one was cut,
+    # here inside its data after an even number of hex digits (it would parse as 2 bytes)
     text = f"({T0:.6f}) can0 123#0011\n({T0 + 0.001:.6f}) can0 123#DEAD"
     frames, stats = _read(_write(tmp_path / "nonl.log", text))
-    assert [(f.line_no, f.data) for f in frames] == [(1, b"\x00\x11"), (2, b"\xde\xad")]
-    assert stats.skipped == _counts()
+    assert [(f.line_no, f.data) for f in frames] == [(1, b"\x00\x11")]
+    assert stats.skipped == _counts(truncated_last_line=1)
+    assert _accounted(stats) == 2
+    assert any("line 2" in w for w in stats.warnings)
+    # the same through the general path (first sight of the id) and for a gzip file
+    text = f"({T0:.6f}) can0 123#0011\n({T0 + 0.001:.6f}) can0 0C8#DEADBEEF"
+    frames, stats = _read(_write(tmp_path / "nonl2.log", text))
+    assert len(frames) == 1 and stats.skipped == _counts(truncated_last_line=1)
+    gz = tmp_path / "nonl.log.gz"
+    gz.write_bytes(gzip.compress(text.encode()))
+    frames, stats = _read(gz)
+    assert len(frames) == 1 and stats.skipped == _counts(truncated_last_line=1)
+
+
+# --------------------------------------------------------------------------- time going back
+
+
+def _log(rows: list[tuple[float, int]]) -> str:
+    return "".join(f"({t:.6f}) can0 {i:03X}#00\n" for t, i in rows)
+
+
+def _periodic(t_from: float, t_to: float, ids=(0x100, 0x110, 0x300)) -> list[tuple[float, int]]:
+    rows = []
+    k = round(t_from / 0.01)
+    while k * 0.01 < t_to - 1e-9:
+        rows += [(T0 + k * 0.01, i) for i in ids]
+        k += 1
+    return rows
+
+
+def test_single_frame_stamped_back_is_held_at_the_previous_time(tmp_path: Path) -> None:
+    rows = _periodic(0.0, 1.0)
+    n = 39  # the first frame of a cycle (0x100 at 0.13 s) stamped 5 s back
+    rows[n] = (rows[n][0] - 5.0, rows[n][1])
+    frames, stats = _read(_write(tmp_path / "glitch.log", _log(rows)))
+    assert len(frames) == len(rows)
+    assert frames[n].timestamp_s == frames[n - 1].timestamp_s == pytest.approx(T0 + 0.12, abs=1e-6)
+    assert [f.timestamp_s for f in frames[n + 1 :]] == [t for t, _ in rows[n + 1 :]]
+    assert stats.timestamps_back == {"glitch": 1, "step": 0, "max_back_s": pytest.approx(4.99)}
+    assert stats.backwards_jumps == [(n + 1, pytest.approx(4.99), "glitch")]
+    assert stats.skipped["timestamp_backwards"] == 1
+    summary = json.loads(json.dumps(stats.summary()))
+    assert summary["timestamps_back"]["glitch"] == 1
+
+
+@pytest.mark.parametrize("at", [39, 40])  # at a cycle's start, inside a cycle
+def test_clock_step_back_shifts_the_rest_to_continue_after_the_last_good_time(
+    tmp_path: Path, at: int
+) -> None:
+    clean = _periodic(0.0, 1.0)
+    rows = clean[:at] + [(t - 5.0, i) for t, i in clean[at:]]
+    frames, stats = _read(_write(tmp_path / "step.log", _log(rows)))
+    # each message keeps its rhythm: the shifted rest lands where the clean log had it
+    got = [f.timestamp_s for f in frames]
+    assert got == pytest.approx([t for t, _ in clean], abs=1e-6)
+    assert got == sorted(got)
+    assert stats.timestamps_back == {
+        "glitch": 0,
+        "step": 1,
+        "max_back_s": pytest.approx(5.0, abs=0.011),
+    }
+    assert [(n, k) for n, _, k in stats.backwards_jumps] == [(at + 1, "step")]
+    assert stats.last_timestamp_s == pytest.approx(clean[-1][0])
+
+
+def test_several_steps_and_a_glitched_last_frame(tmp_path: Path) -> None:
+    clean = _periodic(0.0, 1.0)
+    rows = (
+        clean[:30] + [(t - 2.0, i) for t, i in clean[30:60]] + [(t - 3.0, i) for t, i in clean[60:]]
+    )
+    rows[-1] = (rows[-1][0] - 10.0, rows[-1][1])
+    frames, stats = _read(_write(tmp_path / "steps.log", _log(rows)))
+    got = [f.timestamp_s for f in frames]
+    assert got == sorted(got) and len(got) == len(rows)
+    assert got[:-1] == pytest.approx([t for t, _ in clean[:-1]], abs=1e-6)
+    assert got[-1] == got[-2]
+    assert stats.timestamps_back["step"] == 2 and stats.timestamps_back["glitch"] == 1
+    assert [k for _, _, k in stats.backwards_jumps] == ["step", "step", "glitch"]
+
+
+def test_time_going_back_in_a_python_can_format(tmp_path: Path) -> None:
+    clean = _periodic(0.0, 0.3)
+    rows = clean[:12] + [(t - 5.0, i) for t, i in clean[12:]]
+    path = tmp_path / "step.csv"
+    with can.CSVWriter(path) as w:
+        for t, i in rows:
+            w.on_message_received(
+                can.Message(timestamp=t, arbitration_id=i, data=b"\0", is_extended_id=False)
+            )
+    frames, stats = _read(path)
+    got = [f.timestamp_s for f in frames]
+    assert got == sorted(got) and stats.timestamps_back["step"] == 1
+    assert got[-1] - got[0] == pytest.approx(clean[-1][0] - clean[0][0], abs=1e-3)
 
 
 def test_bad_line_in_the_middle_without_newline_is_impossible_but_crlf_is_fine(
@@ -513,10 +611,16 @@ def test_garbage_lines_mid_file_never_crash(
     assert stats.records_read == n_lines
     assert _accounted(stats) == n_lines
     got = {f.line_no: f for f in frames}
+    if not final_newline:  # a cut last line is skipped, however well it parses
+        expected.pop(n_lines, None)
+    times = [f.timestamp_s for f in frames]
+    assert times == sorted(times)  # time stamps that go back are made monotonic
+    stamps = [float(f"{ts:.6f}") for ts, _, _, _ in (expected[k] for k in sorted(expected))]
     for line_no, (ts, cid, data, ch) in expected.items():
         f = got[line_no]
         assert (f.arbitration_id, f.data, f.channel) == (cid, data, ch)
-        assert f.timestamp_s == float(f"{ts:.6f}")
+        if stamps == sorted(stamps):
+            assert f.timestamp_s == float(f"{ts:.6f}")
 
 
 _ts_tok = st.one_of(

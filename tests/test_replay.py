@@ -535,3 +535,74 @@ def test_bench_analyze_runs(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "ratio analyze / cantools" in proc.stdout
+
+
+# ------------------------------------------------------------ time going back, cut frames
+
+
+def _restamp(line: str, d: float) -> str:
+    ts, rest = line[1:].split(")", 1)
+    return f"({float(ts) + d:.6f}){rest}"
+
+
+@pytest.mark.parametrize("kind", ["glitch", "step"])
+def test_time_going_back_replays_identical_and_analyzes_the_same_shifts(sim_log, tmp_path, kind):
+    """One frame stamped 5 s back (a glitch: held at the previous time) or the clock stepped
+    5 s back for the rest of the log (shifted to continue): the replayed TCU sees the frames
+    when they were sent, and analyze does not fold the overlap onto the earlier stretch."""
+    log, _, sim_report = sim_log
+    lines = log.read_text().splitlines(keepends=True)
+    # the first frame of a TCU cycle in the 2-3 upshift's neighbourhood (an ENGINE_STATUS)
+    i = next(k for k, ln in enumerate(lines) if ln.startswith("(6.500000)"))
+    if kind == "glitch":
+        lines[i] = _restamp(lines[i], -5.0)
+    else:
+        lines[i:] = [_restamp(ln, -5.0) for ln in lines[i:]]
+    bad = tmp_path / f"{kind}.log"
+    bad.write_text("".join(lines))
+
+    res = replay_log(bad, load_config())
+    assert res.report["result"] == "identical", res.report["first_divergence"]
+    back = res.report["input"]["timestamps_back"]
+    assert back == {
+        "glitch": int(kind == "glitch"),
+        "step": int(kind == "step"),
+        "max_back_s": pytest.approx(5.0, abs=0.011),
+    }
+    assert res.report["input"]["backwards_jumps"][0][0] == i + 1
+
+    rep = analyze_log(bad, load_config()).report
+    got, want = rep["shifts"], sim_report["shifts"]
+    assert len(got) == len(want)
+    for a, b in zip(got, want, strict=True):
+        assert (a["from"], a["to"]) == (b["from"], b["to"])
+        assert abs(a["t_start"] - b["t_start"]) <= 0.020
+    assert rep["input"]["timestamps_back"][kind] == 1
+
+
+def test_cut_last_frame_and_short_tcu_frame_are_not_divergences(sim_log, tmp_path):
+    log, _, _ = sim_log
+    lines = log.read_text().splitlines(keepends=True)
+    j = max(k for k, ln in enumerate(lines[: len(lines) // 2]) if " 300#" in ln)
+    # cut inside TCU_STATUS's data after an even number of hex digits, no newline
+    cut = tmp_path / "cut.log"
+    cut.write_text("".join(lines[:j]) + lines[j].rstrip("\n")[:-6])
+    res = replay_log(cut, load_config())
+    assert res.report["input"]["skipped"]["truncated_last_line"] == 1
+    assert res.report["result"] == "identical", res.report["first_divergence"]
+    tf = res.report["tcu_frames"]
+    assert tf["extra_in_replay"] == 0 and tf["recorded_dlc_mismatch"] == 0
+
+    # a short TCU_STATUS in the middle of the log: counted, not compared, not a divergence
+    short = tmp_path / "short.log"
+    mid = list(lines)
+    mid[j] = mid[j].rstrip("\n")[:-12] + "\n"
+    short.write_text("".join(mid))
+    res = replay_log(short, load_config())
+    tf = res.report["tcu_frames"]
+    assert res.report["result"] == "identical", res.report["first_divergence"]
+    assert tf["recorded_dlc_mismatch"] == 1 and tf["extra_in_replay"] == 0
+    assert tf["missing_in_replay"] == 0
+    assert res.report["messages"]["TCU_STATUS"]["recorded_dlc_mismatch_lines"] == [j + 1]
+    rep = analyze_log(short, load_config()).report
+    assert rep["e2e"]["TCU_STATUS"]["dlc"] == 1

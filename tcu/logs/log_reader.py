@@ -14,6 +14,16 @@ also stops at the first comment or malformed line, and because it lets every
 line be accounted for: each one is yielded as a :class:`LogFrame` or counted in
 :class:`LogReadStats`
 (``frames_read + sum(skipped) - skipped["timestamp_backwards"] == records_read``).
+A last line without a line end (candump and python-can end every line with one) is a
+line cut short: it is skipped and counted as ``truncated_last_line`` even when what is
+left of it parses (a frame cut inside its data can still look well formed).
+
+Time stamps that go back are made monotonic here, once, for every consumer (see
+:class:`_Timeline`): a single frame stamped back (the next one is at or after the time
+before it) is held at the previous time (a *glitch*); a log that carries on from the
+lower time (the next frame is back too) had its clock stepped back, and the rest of the
+log is shifted to continue just after the last good time (a *step*). Both are counted
+(``timestamp_backwards``, ``timestamps_back``) and listed with their line numbers.
 Also accepted, as python-can's CanutilsLogWriter and can-utils' ``canplayer`` do:
 a trailing `` R``/`` T`` direction field, ``.`` separators between data bytes
 and the ``_<dlc>`` suffix of 8-byte classic frames with a raw DLC of 9..15.
@@ -49,7 +59,7 @@ __all__ = [
 ]
 
 #: Every kind counted in :attr:`LogReadStats.skipped`. ``timestamp_backwards`` is
-#: counted for information only: those frames are still yielded.
+#: counted for information only: those frames are still yielded, re-timed (glitch or step).
 SKIP_KINDS: tuple[str, ...] = (
     "extended_id",
     "can_fd",
@@ -109,8 +119,12 @@ class LogReadStats:
     skipped: dict[str, int] = field(default_factory=lambda: dict.fromkeys(SKIP_KINDS, 0))
     corrupted_lines: list[tuple[int, str]] = field(default_factory=list)
     records_read: int = 0
-    #: (line number or None, how far back in seconds), first MAX_KEPT.
-    backwards_jumps: list[tuple[int | None, float]] = field(default_factory=list)
+    #: (line number or None, how far back in seconds, "glitch" or "step"), first MAX_KEPT.
+    backwards_jumps: list[tuple[int | None, float, str]] = field(default_factory=list)
+    #: How the backwards time stamps were handled: held frames, clock steps, largest jump.
+    timestamps_back: dict[str, Any] = field(
+        default_factory=lambda: {"glitch": 0, "step": 0, "max_back_s": 0.0}
+    )
     first_timestamp_s: float | None = None
     last_timestamp_s: float | None = None
     #: {"path": ..., "format": ...} for every file read into these stats.
@@ -122,10 +136,15 @@ class LogReadStats:
         if len(self.corrupted_lines) < MAX_KEPT:
             self.corrupted_lines.append((number, reason))
 
-    def _backwards(self, number: int | None, jump_s: float) -> None:
+    def _backwards(self, number: int | None, jump_s: float, kind: str) -> None:
         self.skipped["timestamp_backwards"] += 1
+        back = self.timestamps_back
+        back[kind] += 1
+        jump_s = round(jump_s, 9)
+        if jump_s > back["max_back_s"]:
+            back["max_back_s"] = jump_s
         if len(self.backwards_jumps) < MAX_KEPT:
-            self.backwards_jumps.append((number, round(jump_s, 9)))
+            self.backwards_jumps.append((number, jump_s, kind))
 
     def summary(self) -> dict[str, Any]:
         """JSON-serialisable summary, for the ``input`` section of report.json."""
@@ -138,7 +157,8 @@ class LogReadStats:
             "corrupted_lines": [[n, r] for n, r in self.corrupted_lines],
             "corrupted_lines_truncated": self.skipped.get("corrupted", 0)
             > len(self.corrupted_lines),
-            "backwards_jumps": [[n, j] for n, j in self.backwards_jumps],
+            "timestamps_back": dict(self.timestamps_back),
+            "backwards_jumps": [[n, j, k] for n, j, k in self.backwards_jumps],
             "first_timestamp_s": self.first_timestamp_s,
             "last_timestamp_s": self.last_timestamp_s,
             "warnings": list(self.warnings),
@@ -407,6 +427,98 @@ def _frame(
     return frame
 
 
+class _Timeline:
+    """Makes the time stamps a reader yields monotonic (non-decreasing), with one frame of
+    look-ahead.
+
+    A frame stamped before the last yielded time is held back until the next frame shows
+    what happened:
+
+    - the next frame is at or after the last good time: the held frame alone was off (a
+      *glitch*, e.g. one stamp written wrong); it is yielded at the last good time.
+    - the next frame is back too: the clock was stepped back and the log carries on from
+      the lower time (a *step*, e.g. an NTP correction while candump was running). From
+      the held frame on, the rest of the log is shifted by one offset so that it continues
+      just after the last good time: the held frame is placed one interval of its own
+      message after that message's previous frame (exact for periodic traffic), and never
+      before the last good time. The log's real time spent during the step is unknown; this
+      assumes none was lost.
+
+    A run of back-stamped frames is a step (or several); a back-stamped last frame is a
+    glitch. Every case is counted in the stats with its line number and how far back.
+    ``last_by_id`` / ``prev_by_id`` (last two yielded times per id) are kept by the reader's
+    inline fast path as well, with ``last_ts`` and ``shift`` copied back after each call.
+    """
+
+    __slots__ = ("stats", "last_ts", "shift", "held", "last_by_id", "prev_by_id")
+
+    def __init__(self, stats: LogReadStats):
+        self.stats = stats
+        self.last_ts = -math.inf
+        self.shift = 0.0  # added to every raw time stamp from a clock step on
+        self.held: LogFrame | None = None
+        self.last_by_id: dict[int, float] = {}
+        self.prev_by_id: dict[int, float] = {}
+
+    def _emit(self, f: LogFrame, ts: float) -> LogFrame:
+        if ts != f.timestamp_s:
+            f = _retimed(f, ts)
+        stats = self.stats
+        if stats.first_timestamp_s is None:
+            stats.first_timestamp_s = ts
+        stats.last_timestamp_s = ts
+        stats.frames_read += 1
+        self.last_ts = ts
+        can_id = f.arbitration_id
+        self.prev_by_id[can_id] = self.last_by_id.get(can_id, ts)
+        self.last_by_id[can_id] = ts
+        return f
+
+    def take(self, f: LogFrame) -> list[LogFrame]:
+        """Frames to yield now, given the next frame (its time already shifted)."""
+        out: list[LogFrame] = []
+        held = self.held
+        ts = f.timestamp_s
+        if held is not None:
+            self.held = None
+            last = self.last_ts
+            back = last - held.timestamp_s
+            if ts >= last:  # only the held frame was off
+                self.stats._backwards(held.line_no, back, "glitch")
+                out.append(self._emit(held, last))
+            else:  # the log goes on from the lower time: a clock step
+                self.stats._backwards(held.line_no, back, "step")
+                new = last
+                prev_t = self.last_by_id.get(held.arbitration_id)
+                if prev_t is not None:
+                    interval = prev_t - self.prev_by_id.get(held.arbitration_id, prev_t)
+                    new = max(last, prev_t + interval)
+                delta = new - held.timestamp_s
+                while held.timestamp_s + delta < new:  # float rounding: never before `new`
+                    delta = math.nextafter(delta, math.inf)
+                self.shift += delta
+                out.append(self._emit(held, held.timestamp_s + delta))
+                ts += delta
+        if ts < self.last_ts:
+            self.held = f if ts == f.timestamp_s else _retimed(f, ts)
+        else:
+            out.append(self._emit(f, ts))
+        return out
+
+    def finish(self) -> list[LogFrame]:
+        """At the end of the log: a held last frame is a glitch."""
+        held = self.held
+        if held is None:
+            return []
+        self.held = None
+        self.stats._backwards(held.line_no, self.last_ts - held.timestamp_s, "glitch")
+        return [self._emit(held, self.last_ts)]
+
+
+def _retimed(f: LogFrame, ts: float) -> LogFrame:
+    return _frame(ts, f.arbitration_id, f.data, f.channel, f.is_extended_id, f.is_fd, f.line_no)
+
+
 def _iter_candump(
     name: str,
     opener: Callable[[], IO[str]],
@@ -441,8 +553,18 @@ def _iter_candump(
     decided = False  # has any line parsed as a frame?
     content = 0
     first_error: tuple[int, str] | None = None
-    last_ts = -inf
+    timeline = _Timeline(stats)
+    last_ts = timeline.last_ts
+    shift = timeline.shift
+    holding = False  # timeline.held is not None
+    last_by_id = timeline.last_by_id
+    prev_by_id = timeline.prev_by_id
     line_no = 0
+
+    def cut_last_line(number: int) -> None:
+        skipped["truncated_last_line"] += 1
+        stats.warnings.append(f"{name}: last line {number} has no line end (cut short): skipped")
+
     try:
         f = opener()
     except OSError as exc:
@@ -475,14 +597,34 @@ def _iter_candump(
                                 if kind is not None:
                                     skipped[kind] += 1
                                     continue
-                                if ts < last_ts:
-                                    stats._backwards(line_no, last_ts - ts)
+                                if line[-1] != "\n":  # cut short, however well it parses
+                                    cut_last_line(line_no)
+                                    continue
+                                channel = parts[1]
+                                ts += shift
+                                if ts < last_ts or holding:
+                                    timeline.last_ts = last_ts
+                                    yield from timeline.take(
+                                        frame(
+                                            ts,
+                                            can_id,
+                                            data,
+                                            channels.setdefault(channel, channel),
+                                            is_ext,
+                                            False,
+                                            line_no,
+                                        )
+                                    )
+                                    last_ts, shift = timeline.last_ts, timeline.shift
+                                    holding = timeline.held is not None
+                                    continue
                                 last_ts = ts
+                                prev_by_id[can_id] = last_by_id.get(can_id, ts)
+                                last_by_id[can_id] = ts
                                 if stats.first_timestamp_s is None:
                                     stats.first_timestamp_s = ts
                                 stats.last_timestamp_s = ts
                                 stats.frames_read += 1
-                                channel = parts[1]
                                 yield frame(
                                     ts,
                                     can_id,
@@ -535,16 +677,24 @@ def _iter_candump(
                 if kind is not None:
                     skipped[kind] += 1
                     continue
-                if ts < last_ts:
-                    stats._backwards(line_no, last_ts - ts)
-                last_ts = ts
-                if stats.first_timestamp_s is None:
-                    stats.first_timestamp_s = ts
-                stats.last_timestamp_s = ts
-                stats.frames_read += 1
-                yield frame(
-                    ts, can_id, data, channels.setdefault(channel, channel), is_ext, is_fd, line_no
+                if line[-1] != "\n":  # cut short, however well it parses
+                    cut_last_line(line_no)
+                    continue
+                ts += shift
+                timeline.last_ts = last_ts
+                yield from timeline.take(
+                    frame(
+                        ts,
+                        can_id,
+                        data,
+                        channels.setdefault(channel, channel),
+                        is_ext,
+                        is_fd,
+                        line_no,
+                    )
                 )
+                last_ts, shift = timeline.last_ts, timeline.shift
+                holding = timeline.held is not None
 
         except EOFError:  # gzip stream cut short: its partial last line is lost
             skipped["truncated_last_line"] += 1
@@ -553,6 +703,8 @@ def _iter_candump(
             raise LogFormatError(
                 f"{name}: unreadable after line {line_no} ({type(exc).__name__}: {exc})"
             ) from None
+    timeline.last_ts = last_ts
+    yield from timeline.finish()
     if not decided:
         raise LogFormatError(_not_a_log(name, content, first_error))
 
@@ -573,7 +725,7 @@ def _iter_python_can(
         skipped.setdefault(kind, 0)
     known = None if known_ids is None else frozenset(known_ids)
     reader_name = type(reader).__name__
-    last_ts = -math.inf
+    timeline = _Timeline(stats)
     n = 0
     try:
         with reader:
@@ -612,23 +764,19 @@ def _iter_python_can(
                 if known is not None and can_id not in known:
                     skipped["unknown_id"] += 1
                     continue
-                if ts < last_ts:
-                    stats._backwards(None, last_ts - ts)
-                last_ts = ts
-                if stats.first_timestamp_s is None:
-                    stats.first_timestamp_s = ts
-                stats.last_timestamp_s = ts
-                stats.frames_read += 1
                 channel = None if msg.channel is None else str(msg.channel)
-                yield LogFrame(
-                    float(ts),
-                    can_id,
-                    data,
-                    channel,
-                    bool(msg.is_extended_id),
-                    bool(msg.is_fd),
-                    None,
+                yield from timeline.take(
+                    LogFrame(
+                        float(ts) + timeline.shift,
+                        can_id,
+                        data,
+                        channel,
+                        bool(msg.is_extended_id),
+                        bool(msg.is_fd),
+                        None,
+                    )
                 )
+            yield from timeline.finish()
     except LogFormatError:
         raise
     except Exception as exc:  # whatever a python-can reader raises on a bad file
@@ -660,8 +808,12 @@ def read_log(
     Frames that are remote, error, CAN FD (unless ``accept_fd``), extended-id (unless
     ``accept_extended``) or whose id is not in ``known_ids`` (when given) are skipped
     and counted in ``stats.skipped`` by kind; corrupted lines are counted and recorded
-    with their line number and reason, and reading goes on. Frames whose timestamp goes
-    backwards are yielded and counted as ``timestamp_backwards``.
+    with their line number and reason, and reading goes on; a last line without a line end
+    is counted as ``truncated_last_line``. The yielded time stamps never go back: a frame
+    stamped back is held at the previous time when the log then carries on where it was (a
+    glitch), and a log that carries on from the lower time (a clock step back) is shifted
+    from there to continue just after the last good time; both are counted as
+    ``timestamp_backwards`` and, by kind, in ``stats.timestamps_back``.
 
     Raises :class:`LogFormatError` for a missing or unreadable file or one that is not
     a CAN log. Missing, binary and plainly-not-a-log files are refused by this call

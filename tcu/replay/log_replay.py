@@ -28,7 +28,11 @@ The replayed frames are then matched to the recorded ones per message (same time
 period) and compared signal by signal with a tolerance per signal (default 0 for integer and
 enum signals, one raw LSB for scaled ones; COUNTER and CRC, and the wall-clock statistics in
 TCU_TIMING, are not compared unless ``compare_all``; whole-frame byte equality is counted
-regardless).
+regardless). A recorded frame whose length is not the DBC's (a damaged line, a frame cut
+short) is not compared: it is counted as ``recorded_dlc_mismatch`` and its replayed partner is
+neither compared nor extra. Replayed frames at or after the log's last TCU frame that have no
+recorded partner are counted as ``after_log_end``, not as extra: the recording stopped inside
+that cycle (a log cut short, candump stopped), so what it would have held is not known.
 """
 
 from __future__ import annotations
@@ -344,15 +348,6 @@ def _match(rec_t: np.ndarray, rep_t: np.ndarray, window: float) -> tuple[np.ndar
     return np.asarray(ri, dtype=np.int64), np.asarray(pj, dtype=np.int64)
 
 
-def _first_unmatched(t: np.ndarray, matched: np.ndarray) -> float | None:
-    """Time of the first frame whose index is not in ``matched``, or None."""
-    if len(matched) == len(t):
-        return None
-    free = np.ones(len(t), dtype=bool)
-    free[matched] = False
-    return float(t[np.argmax(free)])
-
-
 def _words(frames: list[tuple[float, int, bytes]]) -> np.ndarray:
     return np.asarray([int.from_bytes(d[:8], "little") for _, _, d in frames], dtype=np.uint64)
 
@@ -370,7 +365,12 @@ def compare_frames(
     cycle_s: float,
     recorded_lines: list[int] | None = None,
 ) -> dict[str, Any]:
-    """Signal-by-signal comparison of replayed TCU frames with recorded ones."""
+    """Signal-by-signal comparison of replayed TCU frames with recorded ones.
+
+    Recorded frames whose length differs from the DBC's are paired but not compared
+    (``recorded_dlc_mismatch``); unpaired replayed frames at or after the last recorded TCU
+    frame are ``after_log_end``, not ``extra_in_replay``.
+    """
     rec_by: dict[int, list[int]] = {}
     rep_by: dict[int, list[int]] = {}
     for i, (_, fid, _) in enumerate(recorded):
@@ -382,9 +382,19 @@ def compare_frames(
     signals: dict[str, Any] = {}
     firsts: list[tuple[float, int, int, dict]] = []
     totals = dict.fromkeys(
-        ("recorded", "replayed", "matched", "identical", "missing_in_replay", "extra_in_replay"),
+        (
+            "recorded",
+            "replayed",
+            "matched",
+            "identical",
+            "missing_in_replay",
+            "extra_in_replay",
+            "recorded_dlc_mismatch",
+            "after_log_end",
+        ),
         0,
     )
+    t_log_end = max((t for t, _, _ in recorded), default=None)
     order = {m.frame_id: k for k, m in enumerate(codec.sent_by("TCU"))}
     for m in codec.sent_by("TCU"):
         fid = m.frame_id
@@ -400,7 +410,18 @@ def compare_frames(
             rec = [rec[k] for k in o]
             rec_t = rec_t[o]
             rec_lines = rec_lines[o]
-        ri, pj = _match(rec_t, rep_t, window)
+        ri_all, pj_all = _match(rec_t, rep_t, window)
+        rec_ok = np.asarray([len(d) == m.dlc for _, _, d in rec], dtype=bool)
+        keep = rec_ok[ri_all] if len(ri_all) else np.zeros(0, dtype=bool)
+        ri, pj = ri_all[keep], pj_all[keep]  # the pairs compared
+        dlc_mismatch = int(np.count_nonzero(~rec_ok))
+        rec_free = np.ones(len(rec), dtype=bool)
+        rec_free[ri_all] = False
+        rec_free &= rec_ok  # a damaged recorded frame is never "missing in replay"
+        rep_free = np.ones(len(rep), dtype=bool)
+        rep_free[pj_all] = False
+        after_end = rep_free & (rep_t >= (np.inf if t_log_end is None else t_log_end - _EPS))
+        rep_free &= ~after_end
         rw = _words(rec)[ri] if len(ri) else np.zeros(0, dtype=np.uint64)
         pw = _words(rep)[pj] if len(pj) else np.zeros(0, dtype=np.uint64)
         same_len = np.asarray(
@@ -450,18 +471,22 @@ def compare_frames(
             "replayed": len(rep),
             "matched": int(len(ri)),
             "identical": identical,
-            "missing_in_replay": len(rec) - int(len(ri)),
-            "extra_in_replay": len(rep) - int(len(pj)),
+            "missing_in_replay": int(np.count_nonzero(rec_free)),
+            "extra_in_replay": int(np.count_nonzero(rep_free)),
+            "recorded_dlc_mismatch": dlc_mismatch,
+            "after_log_end": int(np.count_nonzero(after_end)),
             "first_divergence": msg_first,
-            "first_missing_t_s": _first_unmatched(rec_t, ri),
-            "first_extra_t_s": _first_unmatched(rep_t, pj),
+            "first_missing_t_s": float(rec_t[np.argmax(rec_free)]) if rec_free.any() else None,
+            "first_extra_t_s": float(rep_t[np.argmax(rep_free)]) if rep_free.any() else None,
+            "recorded_dlc_mismatch_lines": [int(x) for x in rec_lines[~rec_ok][:10] if x >= 0],
         }
         for key in totals:
             totals[key] += messages[m.name][key]
     firsts.sort(key=lambda f: (f[0], f[1], f[2]))
     diverged = any(e["diverged"] for e in signals.values())
     bit_exact = (
-        totals["identical"] == totals["recorded"] == totals["replayed"] and totals["recorded"] > 0
+        totals["identical"] == totals["matched"] > 0
+        and totals["missing_in_replay"] == totals["extra_in_replay"] == 0
     )
     unmatched = totals["missing_in_replay"] + totals["extra_in_replay"]
     if bit_exact:
@@ -526,6 +551,25 @@ def summary_lines(report: dict[str, Any]) -> list[str]:
         f"matched, {tf['identical']} bit-identical, {tf['missing_in_replay']} missing in replay, "
         f"{tf['extra_in_replay']} extra in replay"
     )
+    if tf.get("recorded_dlc_mismatch"):
+        where = [n for e in report["messages"].values() for n in e["recorded_dlc_mismatch_lines"]]
+        lines.append(
+            f"  {tf['recorded_dlc_mismatch']} recorded TCU frame(s) with a length other than the "
+            "DBC's not compared"
+            + (f" (lines {', '.join(str(n) for n in sorted(where)[:10])})" if where else "")
+        )
+    if tf.get("after_log_end"):
+        lines.append(
+            f"  {tf['after_log_end']} replayed frame(s) at the log's last TCU cycle not in the log "
+            "(the recording stopped inside that cycle): not counted as extra"
+        )
+    back = inp.get("timestamps_back") or {}
+    if back.get("glitch") or back.get("step"):
+        lines.append(
+            f"  time stamps going back: {back['glitch']} single frame(s) held at the previous "
+            f"time, {back['step']} clock step(s) back shifted to continue "
+            f"(max {back['max_back_s']:g} s back)"
+        )
     result = report["result"]
     if result == "identical":
         lines.append("result: IDENTICAL - every TCU frame reproduced bit for bit")
