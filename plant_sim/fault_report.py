@@ -1,5 +1,14 @@
 """What ``report.json`` says about each injected fault: when it was detected, by which DTC,
-what the TCU did about it and how long that took."""
+what the TCU did about it and how long that took.
+
+A fault is not always observable when it is injected: a stuck speed sensor reads right until
+the speed moves away from the frozen value, an ignored torque reduction shows only when a
+reduction is asked for, a stuck roller only when its command moves. ``t_observable``
+(:func:`observable_from`, computed from the plant truth with the monitor's own tolerances) is
+the first moment the fault shows; the reaction latency is counted from it (``t_injected`` is
+kept) and bounded per kind by :data:`REACTION_BOUND_S`, which is built from the monitors'
+debounce times.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +16,15 @@ import numpy as np
 
 from plant_sim.fault_injection import Fault
 from tcu.diagnostics.dtc import DTC_TABLE
-from tcu.safety.monitors import MESSAGE_GROUPS
+from tcu.safety.monitors import (
+    LOCKED_TOLERANCE_RPM,
+    MESSAGE_GROUPS,
+    ROLLER_TOLERANCE_MM,
+    SPEED_TOLERANCE_RPM,
+    TORQUE_ANSWER_MARGIN_FRACTION,
+    TORQUE_ANSWER_MARGIN_NM,
+    TORQUE_ANSWER_TIME_S,
+)
 from tcu.signals import DriveMode, Phase
 
 SIGNAL_KEYS = {
@@ -22,21 +39,119 @@ SIGNAL_KEYS = {
     "BrakePedal": ("driver.pedal_brake",),
     "AccelPedalPos": ("driver.pedal_brake",),
 }
-# Bound on the reaction after the fault starts (s): frames lost → clutches open within 100 ms.
+_NAME = {d.fault_key: d for d in DTC_TABLE}
+CYCLE_S = 0.01  # the TCU cycle the DTC debounce counts (tcu.cycle_ms default)
+FRAME_S = 0.01  # the plant frames' period: a value reaches the TCU up to one frame late
+REACT_CYCLES = 2  # the debounced fault reaches the reaction within two cycles
+ACTUATOR_RATE_MM_PER_S = 250.0  # tcu.safety.actuator_rate_mm_per_s: the roller monitor's model
+
+
+def _debounced(fault_key: str, monitor_s: float = 0.0) -> float:
+    """Bound from the moment a fault shows: the monitor's own wait, the DTC's set cycles, one
+    plant frame and the reaction's cycles."""
+    return round(monitor_s + (_NAME[fault_key].set_cycles + REACT_CYCLES) * CYCLE_S + FRAME_S, 3)
+
+
+# Reaction bound per kind (s), from t_observable. Lost / invalid plant frames: both clutches
+# open within 100 ms (the requirement; a frame failing CRC or counter is not used, i.e.
+# lost). The others: the detecting monitor's debounce (README's DTC table).
 REACTION_BOUND_S = {
     "frame_loss": 0.1,
     "plant_silent": 0.1,
-    "crc": 0.15,
-    "counter_freeze": 0.15,
+    "crc": 0.1,
+    "counter_freeze": 0.1,
     "frame_delay": 0.1,
-    "sensor_stuck": 0.6,
-    "sensor_implausible": 0.6,
-    "roller_stuck": 1.0,
-    "torque_reduction_ignored": 1.0,
-    "bus_flood": 2.0,
-    "mu_step": 10.0,
+    "sensor_stuck": _debounced("sensor.is1_speed"),  # 20 cycles: 0.23 s
+    "sensor_implausible": _debounced("sensor.is1_speed"),
+    # 30 cycles, + the roller monitor's rate model reaching 4 mm off: 0.346 s
+    "roller_stuck": _debounced(
+        "actuator.cl1_position", ROLLER_TOLERANCE_MM / ACTUATOR_RATE_MM_PER_S
+    ),
+    # the engine's 80 ms to answer, then 10 cycles: 0.21 s
+    "torque_reduction_ignored": _debounced("engine.torque_reduction", TORQUE_ANSWER_TIME_S),
+    "bus_flood": _debounced("bus.overload"),  # 100 cycles: 1.03 s
+    "mu_step": 10.0,  # friction adaptation, not a monitor
 }
-_NAME = {d.fault_key: d for d in DTC_TABLE}
+_SHAFT_SIGNALS = {"InputShaft1Speed": 1, "InputShaft2Speed": 2}
+_OUT_RPM_PER_KPH = 1.0 / 3.6 / 0.2975 * 30.0 / np.pi  # config/powertrain.toml tyre radius
+
+
+def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
+    """When the fault first shows (None: not within the trace), from the plant truth in the
+    trace and the TCU's commands, with the rule of the monitor that detects it:
+
+    - input shaft speed stuck / implausible: the sensor's reading (the truth at injection,
+      or 60 % of the truth) is off by more than the speed monitor's tolerance while the
+      monitor can test it (a gear engaged on that half with the output turning >= 30 rpm,
+      or the TCU in LOCKED on a gear of that half: off the engine speed by its tolerance).
+    - roller stuck: the roller is more than 4 mm from where a healthy actuator following
+      the command at its rate would be.
+    - torque reduction ignored: the start of the first reduction request that the engine
+      does not answer (by the monitor's margin) for the monitor's 80 ms and the DTC's set
+      cycles after it; a shorter one cannot be told from a slow engine.
+    - every other kind (frames, bus, friction): at injection.
+    """
+    t = np.asarray(trace["t_s"], float)
+    after = t >= t0 - 1e-9
+    if not after.any():
+        return None
+    i0 = int(np.argmax(after))
+    shows = None
+    if f.kind in ("sensor_stuck", "sensor_implausible") and f.arg in _SHAFT_SIGNALS:
+        k = _SHAFT_SIGNALS[f.arg]
+        truth = np.asarray(trace[f"shaft{k}_speed_rpm"], float)
+        read = np.full_like(truth, truth[i0]) if f.kind == "sensor_stuck" else 0.6 * truth
+        gear = np.asarray(trace["odd_gear" if k == 1 else "even_gear"], float)
+        n_out = np.abs(np.asarray(trace["vehicle_speed_kph"], float)) * _OUT_RPM_PER_KPH
+        testable = (gear != 0) & (n_out >= 30.0)
+        off = np.abs(read - truth) > SPEED_TOLERANCE_RPM + 0.08 * np.abs(truth)
+        n_e = np.asarray(trace["engine_speed_rpm"], float)
+        # the monitor's locked-clutch check: the TCU in LOCKED on a gear of this half
+        gear_now = np.asarray(trace["gear"], float)
+        half = np.where(gear_now == 0, 0, np.where(np.isin(gear_now, (1, 3, 5)), 1, 2))
+        locked = (np.asarray(trace["tcu_phase"], float) == int(Phase.LOCKED)) & (half == k)
+        off_locked = np.abs(read - n_e) > LOCKED_TOLERANCE_RPM + 0.02 * n_e
+        shows = (testable & off) | (locked & off_locked)
+    elif f.kind == "roller_stuck":
+        cmd = np.asarray(trace[f"{f.arg}_roller_cmd_mm"], float)
+        pos = np.asarray(trace[f"{f.arg}_roller_mm"], float)
+        expected = np.empty_like(cmd)
+        e = pos[i0]
+        for i in range(i0, len(t)):
+            step = ACTUATOR_RATE_MM_PER_S * (t[i] - t[i - 1]) if i > 0 else 0.0
+            e = min(max(cmd[i], e - step), e + step)
+            expected[i] = e
+        expected[:i0] = pos[:i0]
+        shows = np.abs(pos - expected) > ROLLER_TOLERANCE_MM
+    elif f.kind == "torque_reduction_ignored":
+        mode = np.asarray(trace["torque_req_mode"], float) == 1
+        req = np.asarray(trace["torque_req_nm"], float)
+        eng = np.asarray(trace["engine_torque_nm"], float)
+        margin = np.maximum(TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * np.abs(req))
+        unanswered = mode & (eng > req + margin)
+        need = TORQUE_ANSWER_TIME_S + _NAME["engine.torque_reduction"].set_cycles * CYCLE_S
+        shows = np.zeros(len(t), dtype=bool)
+        i = i0
+        while i < len(t):  # request episodes from the injection on
+            if not mode[i]:
+                i += 1
+                continue
+            j = i
+            while j < len(t) and mode[j]:
+                j += 1
+            run = 0
+            for k in range(i, j):  # unanswered long enough after the start of the request
+                run = run + 1 if unanswered[k] and t[k] - t[i] > TORQUE_ANSWER_TIME_S else 0
+                if t[k] - t[i] >= need - 1e-9 and run * CYCLE_S >= need - TORQUE_ANSWER_TIME_S:
+                    shows[i] = True
+                    break
+            if shows[i]:
+                break
+            i = j
+    else:
+        return float(t[i0])
+    shows = shows & after
+    return float(t[np.argmax(shows)]) if shows.any() else None
 
 
 def expected_keys(f: Fault) -> tuple[str, ...]:
@@ -66,6 +181,8 @@ def expected_keys(f: Fault) -> tuple[str, ...]:
 
 
 def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[dict]:
+    """One report entry per fault; ``reaction_latency_s`` counts from ``t_observable`` (or
+    from the injection when the fault never showed within the run)."""
     t = np.asarray(trace["t_s"], float)
     phase = np.asarray(trace["tcu_phase"], float)
     mode = np.asarray(trace["drive_mode"], float)
@@ -112,16 +229,21 @@ def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[di
             t_react, reaction = t0, f"already {state} (an earlier fault's reaction)"
         if reaction is None and det is not None:
             t_react, reaction = det[0], "DTC only (no degraded mode needed)"
+        t_obs = observable_from(f, trace, t0)
+        t_from = t_obs if t_obs is not None else t0
+        if t_react is not None and t_react < t_from:
+            t_from = t0  # reacted before it showed (e.g. an earlier fault's state): as injected
         out.append(
             {
                 "kind": f.kind if not f.arg else f"{f.kind}:{f.arg}",
                 "spec": f.spec,
                 "t_injected": t0,
+                "t_observable": t_obs,
                 "t_detected": det[0] if det else None,
                 "dtc": det[1].display if det else None,
                 "dtc_name": det[1].name if det else None,
                 "reaction": reaction,
-                "reaction_latency_s": (t_react - t0) if t_react is not None else None,
+                "reaction_latency_s": (t_react - t_from) if t_react is not None else None,
                 "reaction_bound_s": REACTION_BOUND_S.get(f.kind),
             }
         )

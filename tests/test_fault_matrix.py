@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from plant_sim.fault_injection import FAULT_KINDS, FaultInjector, parse_fault
-from plant_sim.fault_report import expected_keys, fault_entries
+from plant_sim.fault_report import expected_keys, fault_entries, observable_from
 from plant_sim.lockstep_runner import LockstepRunner
 from plant_sim.scenario import load_scenario
 from tcu.config import load_config
@@ -54,24 +54,18 @@ def test_fault_is_detected_handled_and_safe(kind, moment):
     t0 = MOMENTS[moment]
     fault, entry, tr = run_with(spec, t0, length)
     # Detected (by the DTC the fault calls for), or, for friction, adapted to.
+    # The moment the fault first shows (the report's t_observable, from the plant truth with
+    # the detecting monitor's rule: a stuck sensor once the speed moves, an ignored torque
+    # reduction once one is asked for, a stuck roller once its command moves).
+    t_obs = observable_from(fault, tr, t0)
+    assert t_obs is not None and entry["t_observable"] == t_obs, entry
     if expected_keys(fault):
         assert entry["t_detected"] is not None, entry
-        t = tr["t_s"]
-        testable = t >= t0
-        if kind == "torque_reduction_ignored":
-            # Testable only once the TCU asks for a real reduction (a shift).
-            asked = (tr["torque_req_mode"] == 1) & (
-                tr["engine_torque_nm"] > tr["torque_req_nm"] + 30.0
-            )
-            held = np.convolve(asked.astype(float), np.ones(20), "full")[: len(asked)] >= 20
-            testable &= held  # a reduction asked for 0.2 s (monitor 80 ms + DTC 10 cycles)
-        if kind == "roller_stuck":
-            # A stuck roller shows only once its command moves away from where it stuck.
-            i0 = int(np.argmax(t >= t0))
-            testable &= np.abs(tr["cl1_roller_cmd_mm"] - tr["cl1_roller_cmd_mm"][i0]) > 4.0
-        testable_from = float(t[np.argmax(testable)])
-        bound = 1.2 if kind == "bus_flood" else 1.0  # bus overload: 100 cycles by design
-        assert entry["t_detected"] - testable_from < bound, entry
+        assert entry["t_detected"] >= t_obs - 1e-9, entry
+    # Each reaction within its bound (from t_observable; the bounds are the monitors'
+    # debounce times, plant_sim/fault_report.py REACTION_BOUND_S).
+    assert entry["reaction_latency_s"] is not None, entry
+    assert entry["reaction_latency_s"] <= entry["reaction_bound_s"] + 1e-9, entry
     assert entry["reaction"] is not None, entry
     if kind in FRAME_FAULTS:
         # Loss of plant frames: both clutches open within 100 ms.
@@ -83,7 +77,7 @@ def test_fault_is_detected_handled_and_safe(kind, moment):
     elif kind in ("sensor_stuck", "sensor_implausible", "roller_stuck"):
         assert "limp home" in entry["reaction"], entry
         # Reaction follows the (debounced) detection within two TCU cycles.
-        assert entry["t_injected"] + entry["reaction_latency_s"] - entry["t_detected"] <= 0.021
+        assert entry["t_observable"] + entry["reaction_latency_s"] - entry["t_detected"] <= 0.021
     # Never unsafe.
     assert tr["engine_speed_rpm"].max() <= REDLINE_RPM + 200.0
     moving_forward = tr["vehicle_speed_kph"] > 5.0

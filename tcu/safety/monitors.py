@@ -19,6 +19,11 @@ ROLLER_TOLERANCE_MM = 4.0
 SPEED_TOLERANCE_RPM = 150.0
 LOCKED_TOLERANCE_RPM = 80.0
 FLOOD_FRAMES_PER_CYCLE = 15
+# A torque reduction is answered when the engine torque is within max(25 Nm, 25 %) of the
+# request; the engine gets 80 ms to get there.
+TORQUE_ANSWER_TIME_S = 0.08
+TORQUE_ANSWER_MARGIN_NM = 25.0
+TORQUE_ANSWER_MARGIN_FRACTION = 0.25
 _LINK_KINDS = ("timeout", "crc", "counter")
 # The monitors' flag keys, built once (in the order they are reported).
 _GROUPS = tuple(dict.fromkeys(MESSAGE_GROUPS.values()))
@@ -102,12 +107,12 @@ class SafetyMonitors:
             if not limiting:
                 self._reduction_since = None
             answered = inp.engine_torque_nm <= prev.torque_req_nm + max(
-                25.0, 0.25 * abs(prev.torque_req_nm)
+                TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * abs(prev.torque_req_nm)
             )
             f["engine.torque_reduction"] = bool(
                 limiting
                 and self._reduction_since is not None
-                and t - self._reduction_since > 0.08
+                and t - self._reduction_since > TORQUE_ANSWER_TIME_S
                 and not answered
             )
         if inp.engine_valid and inp.wheel_valid:
