@@ -6,7 +6,7 @@ the speed moves away from the frozen value, an ignored torque reduction shows on
 reduction is asked for, a stuck roller only when its command moves. ``t_observable``
 (:func:`observable_from`, computed from the plant truth with the monitor's own tolerances) is
 the first moment the fault shows; the reaction latency is counted from it (``t_injected`` is
-kept) and bounded per kind by :data:`REACTION_BOUND_S`, which is built from the monitors'
+kept) and bounded per kind by :func:`reaction_bounds`, which is built from the monitors'
 debounce times.
 """
 
@@ -40,43 +40,47 @@ SIGNAL_KEYS = {
     "AccelPedalPos": ("driver.pedal_brake",),
 }
 _NAME = {d.fault_key: d for d in DTC_TABLE}
-CYCLE_S = 0.01  # the TCU cycle the DTC debounce counts (tcu.cycle_ms default)
-FRAME_S = 0.01  # the plant frames' period: a value reaches the TCU up to one frame late
 REACT_CYCLES = 2  # the debounced fault reaches the reaction within two cycles
-ACTUATOR_RATE_MM_PER_S = 250.0  # tcu.safety.actuator_rate_mm_per_s: the roller monitor's model
 
 
-def _debounced(fault_key: str, monitor_s: float = 0.0) -> float:
-    """Bound from the moment a fault shows: the monitor's own wait, the DTC's set cycles, one
-    plant frame and the reaction's cycles."""
-    return round(monitor_s + (_NAME[fault_key].set_cycles + REACT_CYCLES) * CYCLE_S + FRAME_S, 3)
+def _debounced(fault_key: str, cycle_s: float, monitor_s: float = 0.0) -> float:
+    """Bound from the moment a fault shows: the monitor's own wait, the DTC's set cycles (of
+    the TCU cycle), one plant frame (its period is the TCU cycle's, DBC) and the reaction's
+    cycles."""
+    cycles = _NAME[fault_key].set_cycles + REACT_CYCLES
+    return round(monitor_s + cycles * cycle_s + cycle_s, 3)
 
 
-# Reaction bound per kind (s), from t_observable. Lost / invalid plant frames: both clutches
-# open within 100 ms (the requirement; a frame failing CRC or counter is not used, i.e.
-# lost). The others: the detecting monitor's debounce (README's DTC table).
-REACTION_BOUND_S = {
-    "frame_loss": 0.1,
-    "plant_silent": 0.1,
-    "crc": 0.1,
-    "counter_freeze": 0.1,
-    "frame_delay": 0.1,
-    "sensor_stuck": _debounced("sensor.is1_speed"),  # 20 cycles: 0.23 s
-    "sensor_implausible": _debounced("sensor.is1_speed"),
-    # 30 cycles, + the roller monitor's rate model reaching 4 mm off: 0.346 s
-    "roller_stuck": _debounced(
-        "actuator.cl1_position", ROLLER_TOLERANCE_MM / ACTUATOR_RATE_MM_PER_S
-    ),
-    # the engine's 80 ms to answer, then 10 cycles: 0.21 s
-    "torque_reduction_ignored": _debounced("engine.torque_reduction", TORQUE_ANSWER_TIME_S),
-    "bus_flood": _debounced("bus.overload"),  # 100 cycles: 1.03 s
-    "mu_step": 10.0,  # friction adaptation, not a monitor
-}
+def reaction_bounds(cfg: dict) -> dict[str, float]:
+    """Reaction bound per kind (s), from t_observable, for this configuration. Lost / invalid
+    plant frames: both clutches open within 100 ms (the requirement; a frame failing CRC or
+    counter is not used, i.e. lost). The others: the detecting monitor's debounce (README's
+    DTC table); at the default 10 ms cycle the comments' figures."""
+    cycle_s = cfg["tcu"]["cycle_ms"] / 1000.0
+    rate = cfg["tcu"]["actuator_rate_mm_per_s"]
+    return {
+        "frame_loss": 0.1,
+        "plant_silent": 0.1,
+        "crc": 0.1,
+        "counter_freeze": 0.1,
+        "frame_delay": 0.1,
+        "sensor_stuck": _debounced("sensor.is1_speed", cycle_s),  # 20 cycles: 0.23 s
+        "sensor_implausible": _debounced("sensor.is1_speed", cycle_s),
+        # 30 cycles, + the roller monitor's rate model reaching 4 mm off: 0.346 s
+        "roller_stuck": _debounced("actuator.cl1_position", cycle_s, ROLLER_TOLERANCE_MM / rate),
+        # the engine's 80 ms to answer, then 10 cycles: 0.21 s
+        "torque_reduction_ignored": _debounced(
+            "engine.torque_reduction", cycle_s, TORQUE_ANSWER_TIME_S
+        ),
+        "bus_flood": _debounced("bus.overload", cycle_s),  # 100 cycles: 1.03 s
+        "mu_step": 10.0,  # friction adaptation, not a monitor
+    }
+
+
 _SHAFT_SIGNALS = {"InputShaft1Speed": 1, "InputShaft2Speed": 2}
-_OUT_RPM_PER_KPH = 1.0 / 3.6 / 0.2975 * 30.0 / np.pi  # config/powertrain.toml tyre radius
 
 
-def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
+def observable_from(f: Fault, trace: dict, t0: float, cfg: dict) -> float | None:
     """When the fault first shows (None: not within the trace), from the plant truth in the
     trace and the TCU's commands, with the rule of the monitor that detects it:
 
@@ -102,7 +106,8 @@ def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
         truth = np.asarray(trace[f"shaft{k}_speed_rpm"], float)
         read = np.full_like(truth, truth[i0]) if f.kind == "sensor_stuck" else 0.6 * truth
         gear = np.asarray(trace["odd_gear" if k == 1 else "even_gear"], float)
-        n_out = np.abs(np.asarray(trace["vehicle_speed_kph"], float)) * _OUT_RPM_PER_KPH
+        rpm_per_kph = 1.0 / 3.6 / cfg["vehicle"]["tyre_radius_m"] * 30.0 / np.pi
+        n_out = np.abs(np.asarray(trace["vehicle_speed_kph"], float)) * rpm_per_kph
         testable = (gear != 0) & (n_out >= 30.0)
         off = np.abs(read - truth) > SPEED_TOLERANCE_RPM + 0.08 * np.abs(truth)
         n_e = np.asarray(trace["engine_speed_rpm"], float)
@@ -113,12 +118,13 @@ def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
         off_locked = np.abs(read - n_e) > LOCKED_TOLERANCE_RPM + 0.02 * n_e
         shows = (testable & off) | (locked & off_locked)
     elif f.kind == "roller_stuck":
+        rate = cfg["tcu"]["actuator_rate_mm_per_s"]
         cmd = np.asarray(trace[f"{f.arg}_roller_cmd_mm"], float)
         pos = np.asarray(trace[f"{f.arg}_roller_mm"], float)
         expected = np.empty_like(cmd)
         e = pos[i0]
         for i in range(i0, len(t)):
-            step = ACTUATOR_RATE_MM_PER_S * (t[i] - t[i - 1]) if i > 0 else 0.0
+            step = rate * (t[i] - t[i - 1]) if i > 0 else 0.0
             e = min(max(cmd[i], e - step), e + step)
             expected[i] = e
         expected[:i0] = pos[:i0]
@@ -129,7 +135,8 @@ def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
         eng = np.asarray(trace["engine_torque_nm"], float)
         margin = np.maximum(TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * np.abs(req))
         unanswered = mode & (eng > req + margin)
-        need = TORQUE_ANSWER_TIME_S + _NAME["engine.torque_reduction"].set_cycles * CYCLE_S
+        cycle_s = cfg["tcu"]["cycle_ms"] / 1000.0
+        need = TORQUE_ANSWER_TIME_S + _NAME["engine.torque_reduction"].set_cycles * cycle_s
         shows = np.zeros(len(t), dtype=bool)
         i = i0
         while i < len(t):  # request episodes from the injection on
@@ -142,7 +149,7 @@ def observable_from(f: Fault, trace: dict, t0: float) -> float | None:
             run = 0
             for k in range(i, j):  # unanswered long enough after the start of the request
                 run = run + 1 if unanswered[k] and t[k] - t[i] > TORQUE_ANSWER_TIME_S else 0
-                if t[k] - t[i] >= need - 1e-9 and run * CYCLE_S >= need - TORQUE_ANSWER_TIME_S:
+                if t[k] - t[i] >= need - 1e-9 and run * cycle_s >= need - TORQUE_ANSWER_TIME_S:
                     shows[i] = True
                     break
             if shows[i]:
@@ -180,12 +187,13 @@ def expected_keys(f: Fault) -> tuple[str, ...]:
     return ()
 
 
-def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[dict]:
+def fault_entries(faults: list[Fault], dtc_events: list, trace: dict, cfg: dict) -> list[dict]:
     """One report entry per fault; ``reaction_latency_s`` counts from ``t_observable`` (or
     from the injection when the fault never showed within the run)."""
     t = np.asarray(trace["t_s"], float)
     phase = np.asarray(trace["tcu_phase"], float)
     mode = np.asarray(trace["drive_mode"], float)
+    bounds = reaction_bounds(cfg)
     out = []
     for f in faults:
         t0 = f.t_injected if f.t_injected is not None else f.start_s
@@ -229,7 +237,7 @@ def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[di
             t_react, reaction = t0, f"already {state} (an earlier fault's reaction)"
         if reaction is None and det is not None:
             t_react, reaction = det[0], "DTC only (no degraded mode needed)"
-        t_obs = observable_from(f, trace, t0)
+        t_obs = observable_from(f, trace, t0, cfg)
         t_from = t_obs if t_obs is not None else t0
         if t_react is not None and t_react < t_from:
             t_from = t0  # reacted before it showed (e.g. an earlier fault's state): as injected
@@ -244,7 +252,7 @@ def fault_entries(faults: list[Fault], dtc_events: list, trace: dict) -> list[di
                 "dtc_name": det[1].name if det else None,
                 "reaction": reaction,
                 "reaction_latency_s": (t_react - t_from) if t_react is not None else None,
-                "reaction_bound_s": REACTION_BOUND_S.get(f.kind),
+                "reaction_bound_s": bounds.get(f.kind),
             }
         )
     return out

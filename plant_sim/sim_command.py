@@ -135,7 +135,9 @@ def run(args) -> int:
     if faults:
         from plant_sim.fault_report import fault_entries
 
-        report["faults"] = fault_entries(faults, result.controller.supervisor.events, result.trace)
+        report["faults"] = fault_entries(
+            faults, result.controller.supervisor.events, result.trace, cfg
+        )
     (out / "report.json").write_text(json.dumps(_clean(report), indent=2) + "\n")
     if not args.no_plots and not result.interrupted:
         from tcu.analysis.run_plots import write_plots

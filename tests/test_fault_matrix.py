@@ -39,10 +39,11 @@ def test_matrix_covers_every_fault_kind():
 def run_with(spec: str, t0: float, length: float | None):
     window = f"{t0}-{t0 + length}" if length else f"{t0}"
     fault = parse_fault(f"{spec}@{window}", set(CODEC.messages), SIGNALS)
-    runner = LockstepRunner(load_config(), load_scenario("wot"))
+    cfg = load_config()
+    runner = LockstepRunner(cfg, load_scenario("wot"))
     runner.faults = FaultInjector([fault], runner.codec)
     res = runner.run(t0 + 5.0)
-    entry = fault_entries([fault], runner.controller.supervisor.events, res.trace)[0]
+    entry = fault_entries([fault], runner.controller.supervisor.events, res.trace, cfg)[0]
     trace = {k: np.asarray(v, float) for k, v in res.trace.items()}
     return fault, entry, trace
 
@@ -57,13 +58,13 @@ def test_fault_is_detected_handled_and_safe(kind, moment):
     # The moment the fault first shows (the report's t_observable, from the plant truth with
     # the detecting monitor's rule: a stuck sensor once the speed moves, an ignored torque
     # reduction once one is asked for, a stuck roller once its command moves).
-    t_obs = observable_from(fault, tr, t0)
+    t_obs = observable_from(fault, tr, t0, load_config())
     assert t_obs is not None and entry["t_observable"] == t_obs, entry
     if expected_keys(fault):
         assert entry["t_detected"] is not None, entry
         assert entry["t_detected"] >= t_obs - 1e-9, entry
     # Each reaction within its bound (from t_observable; the bounds are the monitors'
-    # debounce times, plant_sim/fault_report.py REACTION_BOUND_S).
+    # debounce times, plant_sim/fault_report.py reaction_bounds).
     assert entry["reaction_latency_s"] is not None, entry
     assert entry["reaction_latency_s"] <= entry["reaction_bound_s"] + 1e-9, entry
     assert entry["reaction"] is not None, entry
@@ -146,10 +147,11 @@ def test_critical_temperature_stops_slip_heating_which_heats_without_it():
 def test_each_fault_gets_its_own_reaction_not_an_earlier_faults():
     specs = ["sensor_stuck:InputShaft1Speed@2.0", "roller_stuck:cl2@4.0"]
     faults = [parse_fault(s, set(CODEC.messages), SIGNALS) for s in specs]
-    runner = LockstepRunner(load_config(), load_scenario("wot"))
+    cfg = load_config()
+    runner = LockstepRunner(cfg, load_scenario("wot"))
     runner.faults = FaultInjector(faults, runner.codec)
     res = runner.run(12.0)
-    first, second = fault_entries(faults, runner.controller.supervisor.events, res.trace)
+    first, second = fault_entries(faults, runner.controller.supervisor.events, res.trace, cfg)
     assert first["reaction"] == "limp home: LIMP_EVEN", first
     # the odd half already locked out: the stuck CL2 roller's reaction comes after its
     # detection, it is not the LIMP_EVEN that was there when it was injected
