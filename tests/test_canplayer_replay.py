@@ -137,6 +137,7 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
     dump, live = tmp_path / "live_candump.log", tmp_path / "live.log"
     plant_only, replayed = tmp_path / "plant_only.log", tmp_path / "replayed.log"
     replay_dump, stats = tmp_path / "replay_candump.log", tmp_path / "replayed.json"
+    live_stats = tmp_path / "live.json"
 
     # 1) live: plant and TCU as two processes on this guest's vcan0, candump recording.
     #    The plant holds its scenario (sending nothing) until the TCU's first frame, and
@@ -151,7 +152,8 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
                 candump -L vcan0 > {dump} & C=$!
                 {py} -c '{PLANT}' run -i socketcan -c vcan0 --scenario wot --duration 12 \\
                     --wait-tcu 5 --phase-ms {PLANT_PHASE_MS} --quiet & P=$!
-                {py} -c '{TCU}' run -i socketcan -c vcan0 --duration 14 --log {live}
+                {py} -c '{TCU}' run -i socketcan -c vcan0 --duration 14 --log {live} \\
+                    --stats-json {live_stats}
                 R=$?
                 wait $P; PR=$?
                 sleep 0.2; kill $C
@@ -173,12 +175,21 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
 
         # The precondition of the comparison, checked on the live run like on the replay's
         # below. Its phase is set, but a busy host can still delay the plant by a cycle.
+        # A cycle the live TCU skipped (an overrun: the whole guest stalls now and then on a
+        # busy host) changes its commands from there on; the replay could not match it.
         live_phase = plant_phase_ms(read_candump(dump), plant_ids)
-        print(f"live plant frames after the TCU's send, p1/p50/p99/max ms: {_pcts(live_phase)}")
-        if _between_reads(live_phase):
+        live_overruns = json.loads(live_stats.read_text())["overruns"]
+        print(
+            f"live plant frames after the TCU's send, p1/p50/p99/max ms: {_pcts(live_phase)}; "
+            f"TCU overruns {live_overruns}"
+        )
+        if _between_reads(live_phase) and live_overruns == 0:
             break
     else:
-        pytest.fail(f"the live plant's frames straddled the TCU's read in {RUN_ATTEMPTS} runs")
+        pytest.fail(
+            f"in {RUN_ATTEMPTS} live runs the plant's frames straddled the TCU's read or the "
+            "TCU overran"
+        )
 
     # 3) replay on a fresh vcan0. Where in the TCU's 10 ms cycle the plant frames fall decides
     #    in which cycle the TCU reads them. Left to chance (canplayer started whenever), they
@@ -219,18 +230,27 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
         assert [(i, d) for _, i, d in rep] == [(i, d) for _, i, d in rec]
         rec_t, rep_t = np.array([f[0] for f in rec]), np.array([f[0] for f in rep])
         skew = (rep_t - rep_t[0]) - (rec_t - rec_t[0])
-        print(f"canplayer timing vs recorded: max |skew| {np.abs(skew).max() * 1e3:.2f} ms")
-        assert np.abs(skew).max() < 0.050
+        max_skew = np.abs(skew).max()
+        rep_overruns = json.loads(stats.read_text())["overruns"]
+        print(
+            f"canplayer timing vs recorded: max |skew| {max_skew * 1e3:.2f} ms; "
+            f"TCU overruns {rep_overruns}"
+        )
 
         rep_phase = plant_phase_ms(read_candump(replay_dump), plant_ids)
         print(
             f"replayed plant frames after the TCU's send, p1/p50/p99/max ms: "
             f"{_pcts(rep_phase)} (canplayer started {AIM_MS:.2f} ms after a send)"
         )
-        if _between_reads(rep_phase):
+        # canplayer more than 50 ms off the recording (it oversleeps on a busy host), or a
+        # skipped TCU cycle: this replay's inputs are not the live run's; repeat it.
+        if _between_reads(rep_phase) and max_skew < 0.050 and rep_overruns == 0:
             break
     else:
-        pytest.fail(f"canplayer's frames straddled the TCU's read in {RUN_ATTEMPTS} replays")
+        pytest.fail(
+            f"in {RUN_ATTEMPTS} replays canplayer's frames straddled the TCU's read, were "
+            "more than 50 ms off their recorded timing, or the TCU overran"
+        )
 
     st = json.loads(stats.read_text())
     assert st["frames_rx"] == len(rec)  # nothing lost, and no other frame was admitted

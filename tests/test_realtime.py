@@ -63,6 +63,26 @@ def test_executive_keeps_absolute_deadlines_and_counts_skipped_cycles():
     assert percentile([1.0, 2.0, 3.0, 4.0], 50) == 2.0
 
 
+def test_start_up_cycle_is_reported_on_its_own_not_as_an_overrun():
+    now = [100.0]
+    times = []
+
+    def cycle(t):
+        times.append(t)
+        now[0] += 0.023 if len(times) == 1 else 0.001  # a cold first cycle: 23 ms
+
+    def sleep(s):
+        now[0] += s
+
+    st = CyclicExecutive(0.01, cycle, clock=lambda: now[0], sleep=sleep, manage_gc=False).run(0.1)
+    assert times[:2] == pytest.approx([0.0, 0.03])  # the deadlines at 10 and 20 ms skipped
+    s = st.summary()
+    assert (s["overruns"], s["startup_skipped"]) == (0, 2)
+    assert s["first_cycle_ms"] == pytest.approx(23.0)
+    assert s["compute_max_ms"] == pytest.approx(1.0)  # the steady state only
+    assert s["cycles"] == len(times) == 8
+
+
 def test_late_cycles_are_recorded_and_matched_against_an_idle_loop():
     """Late wake-ups and overruns are kept with their deadlines on the monotonic clock, so the
     benchmark can tell a stall that an idle loop beside the node shared (the machine's) from

@@ -2,7 +2,10 @@
 
 Deadlines are absolute (``t0 + k·period`` on ``time.monotonic``), so a late wake-up never
 shifts the cycles after it. When a cycle finishes after the *next* deadline, the deadlines
-already passed are skipped (not run late, one after another) and counted as overruns.
+already passed are skipped (not run late, one after another) and counted as overruns. Cycle
+0 is the start-up cycle: its compute time is reported on its own (``first_cycle_ms``) and the
+deadlines it runs past are skipped but not counted (first calls and cold pages, not the
+steady state the overrun count is about).
 
 Per cycle it records the wake-up lateness (actual wake time − deadline) and the compute
 time (callback duration) in preallocated arrays (a ring of ``capacity`` samples; no
@@ -95,6 +98,13 @@ class CycleStats:
         # lateness, compute time (s) and the deadlines skipped; the first MAX_LATE_EVENTS
         # only. Other processes' events on the same clock can be matched against them.
         self.late_events: list[tuple[float, float, float, int]] = []
+        self.t0 = math.nan  # monotonic time of cycle 0's deadline, set by the executive
+        # Cycle 0 is the start-up cycle (first calls of every path it takes, cold caches, in
+        # UML page faults that are host signal round trips: 10-25 ms there). Its compute
+        # time is kept here, not in the statistics, and the deadlines it ran past are
+        # skipped as usual but not counted as overruns.
+        self.first_cycle_s = 0.0
+        self.startup_skipped = 0
 
     def record(self, lateness: float, compute: float) -> None:
         i = self.n % self.capacity
@@ -160,6 +170,9 @@ class CycleStats:
             "wall_s": self.wall_s,
             "sched": self.rt_policy,
             "samples": min(self.n, self.capacity),
+            "first_cycle_ms": self.first_cycle_s * 1000.0,
+            "startup_skipped": self.startup_skipped,
+            "t0_monotonic": self.t0,
             "late_events": [list(e) for e in self.late_events],
         }
 
@@ -167,7 +180,8 @@ class CycleStats:
         s = self.summary()
         head = f"{name}: " if name else ""
         return (
-            f"{head}{s['cycles']} cycles of {s['period_ms']:g} ms, {s['overruns']} overruns; "
+            f"{head}{s['cycles']} cycles of {s['period_ms']:g} ms, {s['overruns']} overruns "
+            f"(start-up cycle {s['first_cycle_ms']:.1f} ms, not counted); "
             f"lateness p50 {s['lateness_p50_ms']:.3f} p99 {s['lateness_p99_ms']:.3f} "
             f"max {s['lateness_max_ms']:.3f} ms; compute p50 {s['compute_p50_ms']:.3f} "
             f"p99 {s['compute_p99_ms']:.3f} max {s['compute_max_ms']:.3f} ms; "
@@ -274,7 +288,7 @@ class CyclicExecutive:
         n_end = math.inf if duration_s is None else max(1, math.ceil(duration_s / period - 1e-9))
         try:
             now = clock()
-            t0 = self.t0 = now if start_at is None else start_at
+            t0 = self.t0 = st.t0 = now if start_at is None else start_at
             k = 0
             clock_reads = 1
             sleeps = 0
@@ -289,14 +303,21 @@ class CyclicExecutive:
                 cycle(k * period)
                 end = clock()
                 clock_reads += 1
-                record(now - deadline, end - now)
+                if k:
+                    record(now - deadline, end - now)
+                else:  # the start-up cycle: first calls, cold caches and page faults
+                    st.first_cycle_s = end - now
+                    st.cycles += 1
                 k += 1
                 next_deadline = t0 + k * period
                 if end > next_deadline:
                     # Deadlines already behind us are skipped, not run late in a burst.
                     k_next = int((end - t0) / period) + 1
-                    st.overruns += k_next - k
-                    st.note_late(deadline, now - deadline, end - now, k_next - k)
+                    if k == 1:
+                        st.startup_skipped = k_next - k
+                    else:
+                        st.overruns += k_next - k
+                        st.note_late(deadline, now - deadline, end - now, k_next - k)
                     k = k_next
                 else:
                     if now - deadline > half_period:
