@@ -535,6 +535,7 @@ def test_bench_analyze_runs(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr
     assert "ratio analyze / cantools" in proc.stdout
+    assert "ratio tcu analyze / cantools" in proc.stdout
 
 
 # ------------------------------------------------------------ time going back, cut frames

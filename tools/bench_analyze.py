@@ -14,12 +14,17 @@ decode figures); then, best of ``--repeat``:
 - ``cantools``: ``Database.decode_message(frame_id, data, decode_choices=False)`` per frame.
 
 It prints frames/s of each and the ratio analyze / cantools, then the end-to-end figure
-(read + decode) for reference.
+(read + decode) for reference. Then the two command lines on the same file, each a fresh
+process, run in turn ``--repeat`` times, medians: ``cantools decode --single-line DBC < LOG``
+(its output to /dev/null) and ``tcu analyze LOG --no-plots`` (which also finds the shifts,
+runs the estimator and writes report.json and trace.csv).
 """
 
 from __future__ import annotations
 
 import argparse
+import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -50,6 +55,28 @@ def best(fn, repeat: int) -> float:
         fn()
         t_best = min(t_best, time.perf_counter() - t)
     return t_best
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def command_lines(log: Path, repeat: int, out: Path) -> tuple[list[float], list[float]]:
+    """Wall seconds of ``cantools decode`` and of ``tcu analyze`` on LOG, fresh processes in
+    turn (so both see the same machine load)."""
+    dbc = ROOT / "dbc" / "dct.dbc"
+    cantools_cmd = [sys.executable, "-m", "cantools", "decode", "--single-line", str(dbc)]
+    tcu_cmd = [sys.executable, "-m", "tcu.cli", "analyze", str(log), "--no-plots"]
+    tcu_cmd += ["--out", str(out)]
+    t_cantools, t_tcu = [], []
+    for _ in range(repeat):
+        with open(log, "rb") as stdin:
+            t = time.perf_counter()
+            subprocess.run(cantools_cmd, stdin=stdin, stdout=subprocess.DEVNULL, check=True)
+            t_cantools.append(time.perf_counter() - t)
+        t = time.perf_counter()
+        subprocess.run(tcu_cmd, stdout=subprocess.DEVNULL, check=True, cwd=ROOT)
+        t_tcu.append(time.perf_counter() - t)
+    return t_cantools, t_tcu
 
 
 def main() -> int:
@@ -92,6 +119,8 @@ def main() -> int:
         t_codec = best(per_frame_codec, args.repeat)
         t_cantools = best(cantools_decode, args.repeat)
         t_e2e = best(end_to_end, args.repeat)
+        cli_cantools, cli_tcu = command_lines(log, args.repeat, Path(tmp) / "analysis")
+        lines = sum(1 for _ in open(log, "rb"))
 
     print(f"log: {log if args.log else f'tcu sim wot, {args.duration:g} s'}: {n} frames")
     print(f"analyze decode (numpy, + CRC check): {n / t_ours:12,.0f} frames/s")
@@ -99,6 +128,11 @@ def main() -> int:
     print(f"cantools decode_message:             {n / t_cantools:12,.0f} frames/s")
     print(f"ratio analyze / cantools:            {t_cantools / t_ours:12.1f}x")
     print(f"end to end (read_log + decode):      {n / t_e2e:12,.0f} frames/s")
+    mc, mt = statistics.median(cli_cantools), statistics.median(cli_tcu)
+    print(f"command lines on the same {lines} lines, median of {args.repeat}, fresh processes:")
+    print(f"  cantools decode --single-line:     {mc:8.2f} s  {lines / mc:12,.0f} lines/s")
+    print(f"  tcu analyze --no-plots:            {mt:8.2f} s  {lines / mt:12,.0f} lines/s")
+    print(f"  ratio tcu analyze / cantools:      {mc / mt:12.1f}x")
     return 0
 
 
