@@ -44,6 +44,8 @@ RANGES: tuple[tuple[str, float, float, bool], ...] = (
     ("tcu.upshift.closing_spark_share", 0.0, 1.0, False),
     ("tcu.downshift.sync_plateau_frac", 0.0, 1.0, False),
     ("tcu.downshift.select_*_s", 0.0, 0.5, False),
+    ("tcu.schedule.kickdown_predict_min_rate_pct_s", 0.0, 5000.0, False),
+    ("tcu.schedule.kickdown_predict_*_s", 0.0, 1.0, False),
     ("gearbox.*", 0.0, 20.0, True),
     ("engine.inertia_kgm2", 0.0, 5.0, True),
     ("driveline.*_kgm2", 0.0, 100.0, True),

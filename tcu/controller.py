@@ -129,6 +129,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.last_shift_up = False
         self.presel_wait_since: float | None = None
         self.pending_gear: int | None = None
+        self.kickdown_gear: int | None = None  # predicted kickdown gear (pre-selected)
+        self.kickdown_gear_t = 0.0  # when it was last predicted
         self.launch_close_len = 0.5
         # Monitoring, DTCs and the degraded mode they call for (tcu/safety/).
         self.supervisor = SafetySupervisor(
@@ -310,6 +312,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         i = clutch_of(g)
         v = inp.vehicle_speed_kph
         hold = self._hold_torque(inp.engine_torque_nm)
+        if self.kickdown_gear is not None:
+            hold = self._kickdown_clamp(inp, hold)
         cur = self.torque_target[i]
         # Approach the hold torque smoothly from above (after lock-up steps) or at once below.
         self.torque_target[i] = hold if hold >= cur else max(hold, cur - 400.0 * dt)
@@ -366,7 +370,11 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
                 desired = g
         kick = inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal
         recent = t - self.t_last_shift < cal["min_gear_time_s"]
+        # The pedal going down fast towards the kickdown point: its gear on the idle shaft.
+        kd = None if manual else self._kickdown_preselect(inp, t, g)
         if desired < g and not kick and not manual and self.pedal_rate > 150.0:
+            if kd is not None:
+                self._preselect(g, kd)
             return  # pedal still going down fast: wait and see whether it becomes a kickdown
         if desired != g and (manual or kick or not recent):
             self._begin_shift(inp, t, g, desired)
@@ -387,6 +395,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
                 self.schedule.upshift_kph(g, pedal) + self.schedule.downshift_kph(g, pedal)
             )
             nxt = g + 1 if v >= mid else g - 1
+        if kd is not None:
+            nxt = kd
         if self.deg.gear_allowed(nxt):
             self._preselect(g, nxt)
 

@@ -94,6 +94,11 @@ class Shift:
     closing_ref_rate_nm_s: float = 0.0  # the engine torque's fall at the re-plan (a lift)
     release_nm_s: float = 0.0  # rate of that ramp (Nm/s)
     selected: bool = True  # oncoming gear commanded (a power-on downshift may hold it back)
+    preselected: bool = False  # oncoming gear already commanded on its shaft at the decision
+    catch_nm: float | None = None  # power-on downshift: off-going torque catching the flare
+    catch_t: float = 0.0  # ... since then
+    catch_full_nm: float = 0.0  # ... up to this (the engine torque cut back by the spark)
+    tp_slip0_rpm: float | None = None  # power-on downshift: slip at the start of the hand-over
 
     @property
     def up(self) -> bool:
@@ -107,17 +112,11 @@ class ShiftControl:
         step_to = desired
         if clutch_of(desired) == clutch_of(g):
             kick = inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal
-            v = inp.vehicle_speed_kph
-            lower = desired - 1
-            if (
-                desired < g
-                and kick
-                and lower >= 1
-                and self.model.shaft_rpm_at(lower, v) < self.cal.schedule["kickdown_max_rpm"]
-            ):
+            if desired < g and kick:
                 # Skip kickdown onto the same shaft (6→4): one gear further down, on the
                 # other shaft, in one shift rather than a chain through the gear between.
-                step_to = desired = lower
+                step_to = self.schedule.kickdown_step(g, desired, inp.vehicle_speed_kph)
+                desired = min(desired, step_to)
             else:
                 step_to = g + (1 if desired > g else -1)  # same shaft: through the gear between
         if (
@@ -156,10 +155,123 @@ class ShiftControl:
                 return
         self.presel_wait_since = None
         self.pending_gear = None
+        preselected = self.gear_target[clutch_of(step_to)] == step_to
         self.shift = Shift(g, step_to, desired, kind, t, pedal_start_pct=inp.pedal_pct)
+        self.shift.preselected = preselected
         self.shift.selected = kind != ShiftType.POWER_ON_DOWNSHIFT or self._engaged(inp, step_to)
         self._select_oncoming(inp, self.shift, t)
         self._set_phase(Phase.SHIFT_PREP, t)
+
+    @staticmethod
+    def _catch_gain(
+        te: float,
+        te_red: float,
+        spark_in: float,
+        cmd: float,
+        acting: float,
+        lag: float,
+        rate: float,
+        wait: float,
+    ) -> float:
+        """Angular momentum (Nms) the engine still gains in a catch: its torque ``te`` until
+        the spark's cut to ``te_red`` acts (in ``spark_in`` s), less the off-going clutch
+        torque, which follows its command ``lag`` s late (from ``acting`` now); the command
+        stays at ``cmd`` for ``wait`` s, then rises at ``rate`` to ``te_red``. Stepped at
+        2 ms until the engine stops gaining (at most 0.3 s)."""
+        h = 0.002
+        gained = 0.0
+        for k in range(150):
+            tk = k * h
+            if tk < lag:
+                act = acting + (cmd - acting) * tk / lag
+            else:
+                act = min(cmd + rate * max(tk - lag - wait, 0.0), max(te_red, cmd))
+            net = (te if tk < spark_in else te_red) - act
+            if net <= 0.0:
+                break
+            gained += net * h
+        return gained
+
+    def _flare_catch(
+        self, inp: TcuInputs, s: Shift, off: int, t: float, goal: float, n_e: float, torque: float
+    ) -> float:
+        """End of a power-on downshift's flare, planned instead of followed (once the oncoming
+        gear is engaged and past the designed release): the engine runs up on all its torque
+        and is braked as late as it can be to land on the goal. Two brakes: the spark
+        retard of the torque phase (a step to the reduced engine torque, acting
+        catch_spark_lead_s after it is asked for) and the off-going clutch, its command rising
+        at catch_rate_nm_s up to that torque and the clutch following catch_lead_s late
+        (_catch_gain). Each cycle, each of them starts (the clutch: rises further) only if
+        waiting one more cycle would take the engine past the goal; the engine stopped short
+        of it lets the clutch ease off."""
+        cd = self.cal.downshift
+        inertia = self.engine_inertia
+        te = inp.engine_torque_nm
+        te_red = max(s.driver_torque_nm, 0.0) * (1.0 - cd.torque_reduction)
+        left = (goal - n_e) * RAD_S_PER_RPM * inertia  # Nms still to go
+        rate = cd.catch_rate_nm_s
+        x_meas = inp.cl1_roller_mm if off == 0 else inp.cl2_roller_mm
+        acting = self.adapt.mu_hat(off) * self.maps[off].k_of_roller(x_meas)
+        lag, d_s, dt = cd.catch_lead_s, cd.catch_spark_lead_s, self.cycle_s
+        cmd = s.catch_nm if s.catch_nm is not None else self.clutches.commanded_torque(off)
+        cmd = max(cmd, 0.0)
+        if self.engine_rpm_rate <= 0.0 and s.catch_nm is None:
+            return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
+        # the spark: now, or would a cycle later still do (the clutch rising from now)?
+        spark_in = d_s - (t - s.catch_t) if s.red_frac >= 1.0 else d_s + dt
+        if s.red_frac < 1.0:
+            if self._catch_gain(te, te_red, spark_in, cmd, acting, lag, rate, 0.0) >= left:
+                s.red_frac, s.catch_t, spark_in = 1.0, t, d_s
+        spark_in = max(spark_in, 0.0)
+        # the clutch: rise now, or would a cycle later still do?
+        if self._catch_gain(te, te_red, spark_in, cmd, acting, lag, rate, dt) >= left:
+            cmd = min(cmd + rate * dt, te_red + 5.0)
+        elif (
+            s.red_frac >= 1.0
+            and spark_in <= 0.0
+            and n_e < goal - cd.catch_short_rpm
+            and self.engine_rpm_rate < 300.0
+        ):
+            cmd = max(cmd - 0.5 * rate * dt, 0.0)  # stopped short: ease off
+        if s.red_frac >= 1.0:
+            self.torque_req = (1, te_red, True)
+            s.catch_full_nm = te_red
+        if (
+            s.catch_nm is None
+            and cmd <= self.clutches.commanded_torque(off) + 0.1
+            and s.red_frac < 1.0
+        ):
+            # nothing started yet: past the designed release the engine flares on all its torque
+            return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
+        s.catch_nm = cmd
+        return cmd
+
+    def _kickdown_preselect(self, inp: TcuInputs, t: float, g: int) -> int | None:
+        """Gear to pre-select on the idle shaft for a kickdown the pedal is heading for (None:
+        the usual next gear). Predicted from pedal and pedal rate (ShiftSchedule); kept for
+        kickdown_predict_hold_s after the last prediction (the pedal may slow down just before
+        the kickdown point), then the idle shaft goes back to its usual gear."""
+        cal = self.cal.schedule
+        kd = self.schedule.predicted_kickdown(
+            g, inp.vehicle_speed_kph, inp.pedal_pct, self.pedal_rate
+        )
+        if kd is not None and self.deg.gear_allowed(kd):
+            self.kickdown_gear, self.kickdown_gear_t = kd, t
+        elif self.kickdown_gear is not None and (
+            t - self.kickdown_gear_t > cal["kickdown_predict_hold_s"]
+            or self.kickdown_gear >= g
+            or clutch_of(self.kickdown_gear) == clutch_of(g)
+        ):
+            self.kickdown_gear = None
+        return self.kickdown_gear
+
+    def _kickdown_clamp(self, inp: TcuInputs, hold: float) -> float:
+        """Clamp of the driving clutch while a kickdown is expected: a small margin over the
+        engine torque a little ahead (it rises with the pedal), so that the release at the
+        decision starts from near the torque carried instead of a roller's travel above."""
+        cal = self.cal.schedule
+        te = inp.engine_torque_nm + max(self.engine_torque_rate, 0.0) * cal["kickdown_clamp_lead_s"]
+        return min(hold, max(te + cal["kickdown_clamp_margin_nm"], self.cal.clutch_hold_min_nm))
 
     def _select_oncoming(self, inp: TcuInputs, s: Shift, t: float) -> None:
         """Command the oncoming gear. A power-on downshift holds it back (the shaft keeps the
@@ -248,6 +360,7 @@ class ShiftControl:
             # own ramp keeps it above the torque it must still carry).
             ready = (
                 s.kind == ShiftType.POWER_ON_UPSHIFT
+                or (s.kind == ShiftType.POWER_ON_DOWNSHIFT and s.preselected)
                 or self.clutches.roller_cmd[off] <= x_target + 0.3
                 or tau > 0.3
             )
@@ -306,7 +419,9 @@ class ShiftControl:
             if s.kind == ShiftType.POWER_ON_DOWNSHIFT and s.red_end > 0.0:
                 # Torque reduction of the downshift's torque phase fades out.
                 x = ramp(tau / cd.reduction_fade_s)
-                red = s.driver_torque_nm - s.red_end * (1.0 - smooth_step(x))
+                # (a straight ramp: the restored torque is felt in the new gear at once, its
+                # jerk the ramp's slope rather than a cosine's peak π/2 times that)
+                red = s.driver_torque_nm - s.red_end * (1.0 - x)
                 self.torque_req = (1, red, True) if x < 1.0 else (0, 0.0, False)
             slip = abs(n_e - n_to)
             if tau >= cu.lockup_s and (slip < 15.0 or tau > 0.3):
@@ -354,21 +469,40 @@ class ShiftControl:
         n_to = self._shaft_rpm(inp, s.to_gear)
         if s.kind == ShiftType.POWER_ON_DOWNSHIFT:
             s.driver_torque_nm = max(s.driver_torque_nm, self.te_free)
-            # After the inertia phase: the oncoming clutch takes the engine torque over an
-            # S-curve while the off-going one releases; the engine torque is cut back so the
-            # flare closes onto the oncoming shaft.
-            x = smooth_step(tau / s.tp_length)
+            # After the inertia phase: the off-going clutch opens as fast as its roller goes
+            # and the oncoming one takes what it gives up (their rollers move at the same
+            # pace over maps of about the same slope here: the output's jerk is that pace
+            # times the two gears' difference), both together carrying what the engine gives
+            # (its torque cut back by the spark) plus what closes the slip left from the
+            # flare to zero as the off-going opens (PI on that slip's trajectory): the
+            # oncoming clutch locks as the off-going one is open.
             t_drv = max(s.driver_torque_nm, 0.0)
             target = t_drv * (1.0 - cd.torque_reduction)
-            hold = target + 10.0  # a little above the reduced engine torque: pulls the flare in
-            self.torque_target[on] = x * hold
-            self.torque_target[off] = hold * (1.0 - x)  # not more: it would drag the engine down
+            if s.tp_slip0_rpm is None:
+                s.tp_slip0_rpm = max(n_e - n_to, 0.0)
+                by_roller = self.clutches.roller_cmd[off] / self.clutches.rate
+                s.tp_length = max(by_roller, cd.handover_min_s)
+                self.pid.reset()
+            length = s.tp_length
+            u = min(tau / length, 1.0)
+            slip_des = s.tp_slip0_rpm * (1.0 - u)
+            closing = self.engine_inertia * s.tp_slip0_rpm * RAD_S_PER_RPM / length
+            ff = max(min(te, t_drv), 0.0) + (closing if u < 1.0 else 0.0)
+            n_e_now = n_e + self.engine_rpm_rate * self.engine_sample_age_s
+            hi = self.clutches.max_torque(on)
+            total = self.pid.update(n_e_now - n_to - slip_des, self.cycle_s, ff, 0.0, hi)
+            # what the off-going roller will have come down to by the next command
+            x_off = max(self.clutches.roller_cmd[off] - self.clutches.rate * dt, 0.0)
+            off_cap = self.adapt.mu_hat(off) * self.maps[off].k_of_roller(x_off)
+            self.torque_target[off] = 0.0
+            self.torque_target[on] = max(total - off_cap, 0.0)
             k0 = s.red_frac
             k = k0 + (1.0 - k0) * smooth_step(tau / max(s.tp_length * 0.5, 0.02))
             red = t_drv - (t_drv - target) * k
             self.torque_req = (1, red, True)
             s.red_end = t_drv - red
-            if tau >= s.tp_length and (abs(n_e - n_to) < cd.lock_slip_rpm or tau > 0.35):
+            opened = self.clutches.roller_cmd[off] <= 0.0
+            if tau >= s.tp_length and opened and abs(n_e - n_to) < cd.lock_slip_rpm or tau > 0.35:
                 self._set_phase(Phase.LOCKUP, t)
             return
         if s.kind == ShiftType.POWER_ON_UPSHIFT:
@@ -816,7 +950,8 @@ class ShiftControl:
             # so the off-going clutch does not have to catch the full engine torque.
             x0 = 1.0 - cd.reduction_early_frac
             xr = (tau + cu.reduction_lead_s) / length
-            if xr > x0 and (n_e >= 0.9 * goal or s.red_frac > 0.0):
+            planned = self._engaged(inp, s.to_gear)  # the catch plans it (_flare_catch)
+            if xr > x0 and (n_e >= 0.9 * goal or s.red_frac > 0.0) and not planned:
                 t_drv = max(s.driver_torque_nm, 0.0)
                 k = max(smooth_step((xr - x0) / max(1.0 - x0, 1e-3)), s.red_frac, 1e-3)
                 s.red_frac = k
@@ -837,7 +972,7 @@ class ShiftControl:
             self._select_oncoming(inp, s, t)
             n_sync = self._shaft_rpm(inp, s.to_gear)
             synced = n_sync > self._gear_rpm(inp, s.to_gear) - cd.sync_done_rpm
-            if not synced and not self._engaged(inp, s.to_gear):
+            if not synced and not self._engaged(inp, s.to_gear) and not s.preselected:
                 torque = max(torque, cd.sync_plateau_frac * max(s.driver_torque_nm, 0.0))
                 busy = inp.odd_sync_busy if shaft_of(s.to_gear) == 1 else inp.even_sync_busy
                 spin = 0.0 < s.n_to_prev_rpm < n_sync - cd.sync_spin_rpm_s * dt
@@ -847,14 +982,22 @@ class ShiftControl:
                         s.sync_hold_nm = self.maps[off].torque_nm(self.adapt.mu_hat(off), x)
                     torque = max(torque, s.sync_hold_nm)
             s.n_to_prev_rpm = n_sync
+            if self._engaged(inp, s.to_gear) and not capped:
+                torque = self._flare_catch(inp, s, off, t, goal, n_e_now, torque)
         self.torque_target[ctl] = torque
         self.torque_target[on if ctl == off else off] = 0.0
         if down_on:
             settled = x >= 1.0 or self.engine_rpm_rate < 800.0  # not still shooting up
-            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) and x > 0.6 and settled or x > 1.6
+            # (a planned catch: once the off-going clutch carries the reduced engine torque or
+            # the engine no longer rises)
+            caught = s.catch_nm is not None and (
+                s.catch_nm >= s.catch_full_nm - 2.0 or self.engine_rpm_rate < 300.0
+            )
+            ready = caught if s.catch_nm is not None else x > 0.6 and settled
+            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) and ready
+            near = near or x > 1.6
             if near and self._engaged(inp, s.to_gear):
                 s.off_torque_start_nm = torque
-                s.tp_length = cd.torque_phase_s
                 self._set_phase(Phase.TORQUE_PHASE, t)
             return
         slip = abs(n_e - n_to)
