@@ -163,88 +163,73 @@ class ShiftControl:
         self._set_phase(Phase.SHIFT_PREP, t)
 
     @staticmethod
-    def _catch_gain(
-        te: float,
-        te_red: float,
-        spark_in: float,
-        cmd: float,
-        acting: float,
-        lag: float,
-        rate: float,
-        wait: float,
-    ) -> float:
-        """Angular momentum (Nms) the engine still gains in a catch: its torque ``te`` until
-        the spark's cut to ``te_red`` acts (in ``spark_in`` s), less the off-going clutch
-        torque, which follows its command ``lag`` s late (from ``acting`` now); the command
-        stays at ``cmd`` for ``wait`` s, then rises at ``rate`` to ``te_red``. Stepped at
-        2 ms until the engine stops gaining (at most 0.3 s)."""
-        h = 0.002
-        gained = 0.0
-        for k in range(150):
-            tk = k * h
-            if tk < lag:
-                act = acting + (cmd - acting) * tk / lag
-            else:
-                act = min(cmd + rate * max(tk - lag - wait, 0.0), max(te_red, cmd))
-            net = (te if tk < spark_in else te_red) - act
-            if net <= 0.0:
-                break
-            gained += net * h
-        return gained
+    def _catch_gain(te: float, limit: float, spark_in: float, a0: float, rate: float, t0: float):
+        """Angular momentum (Nms) the engine still gains in a catch until its acceleration is
+        zero: its torque ``te`` until the spark limit ``limit`` acts (in ``spark_in`` s), less
+        the off-going clutch torque, ``a0`` until ``t0`` and then rising at ``rate`` up to the
+        limit (where the engine stops gaining)."""
+        if a0 >= limit:
+            return max(te - a0, 0.0) * spark_in if te > a0 else 0.0
+        t_end = t0 + (limit - a0) / rate
+        clutch = a0 * t_end + 0.5 * rate * (t_end - t0) ** 2
+        engine = te * min(spark_in, t_end) + limit * max(t_end - spark_in, 0.0)
+        return max(engine - clutch, 0.0)
 
     def _flare_catch(
         self, inp: TcuInputs, s: Shift, off: int, t: float, goal: float, n_e: float, torque: float
     ) -> float:
         """End of a power-on downshift's flare, planned instead of followed (once the oncoming
         gear is engaged and past the designed release): the engine runs up on all its torque
-        and is braked as late as it can be to land on the goal. Two brakes: the spark
-        retard of the torque phase (a step to the reduced engine torque, acting
-        catch_spark_lead_s after it is asked for) and the off-going clutch, its command rising
-        at catch_rate_nm_s up to that torque and the clutch following catch_lead_s late
-        (_catch_gain). Each cycle, each of them starts (the clutch: rises further) only if
-        waiting one more cycle would take the engine past the goal; the engine stopped short
-        of it lets the clutch ease off."""
+        and is braked as late as it can be to land on the goal. Two brakes: the spark retard
+        (a limit on the engine torque, acting catch_spark_lead_s after it is asked for, not
+        felt at the output while the clutches slip) and the off-going clutch, its torque
+        rising at catch_rate_nm_s (its command leading it by catch_lead_s) up to that limit,
+        where the engine's acceleration is zero (_catch_gain). The catch starts when, started
+        a cycle later, it would take the engine past the goal even with the spark at its
+        deepest (the torque phase's reduced torque); under way the limit is set each cycle
+        to the one that lands the engine on the goal (the spark is the fine control: an
+        early start costs no flare), the clutch rising towards it."""
         cd = self.cal.downshift
         inertia = self.engine_inertia
         te = inp.engine_torque_nm
+        t_drv = max(s.driver_torque_nm, te, 0.0)
         te_red = max(s.driver_torque_nm, 0.0) * (1.0 - cd.torque_reduction)
         left = (goal - n_e) * RAD_S_PER_RPM * inertia  # Nms still to go
-        rate = cd.catch_rate_nm_s
+        mu = self.adapt.mu_hat(off)
+        # (no faster than the roller can give it: the secant of the map up to that torque)
+        x_red = max(self.maps[off].roller_for_torque(mu, te_red), 1e-3)
+        rate = min(cd.catch_rate_nm_s, self.clutches.rate * te_red / x_red)
         x_meas = inp.cl1_roller_mm if off == 0 else inp.cl2_roller_mm
-        acting = self.adapt.mu_hat(off) * self.maps[off].k_of_roller(x_meas)
+        acting = mu * self.maps[off].k_of_roller(x_meas)
         lag, d_s, dt = cd.catch_lead_s, cd.catch_spark_lead_s, self.cycle_s
-        cmd = s.catch_nm if s.catch_nm is not None else self.clutches.commanded_torque(off)
-        cmd = max(cmd, 0.0)
-        if self.engine_rpm_rate <= 0.0 and s.catch_nm is None:
-            return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
-        # the spark: now, or would a cycle later still do (the clutch rising from now)?
-        spark_in = d_s - (t - s.catch_t) if s.red_frac >= 1.0 else d_s + dt
-        if s.red_frac < 1.0:
-            if self._catch_gain(te, te_red, spark_in, cmd, acting, lag, rate, 0.0) >= left:
-                s.red_frac, s.catch_t, spark_in = 1.0, t, d_s
-        spark_in = max(spark_in, 0.0)
-        # the clutch: rise now, or would a cycle later still do?
-        if self._catch_gain(te, te_red, spark_in, cmd, acting, lag, rate, dt) >= left:
-            cmd = min(cmd + rate * dt, te_red + 5.0)
-        elif (
-            s.red_frac >= 1.0
-            and spark_in <= 0.0
-            and n_e < goal - cd.catch_short_rpm
-            and self.engine_rpm_rate < 300.0
-        ):
-            cmd = max(cmd - 0.5 * rate * dt, 0.0)  # stopped short: ease off
-        if s.red_frac >= 1.0:
-            self.torque_req = (1, te_red, True)
-            s.catch_full_nm = te_red
-        if (
-            s.catch_nm is None
-            and cmd <= self.clutches.commanded_torque(off) + 0.1
-            and s.red_frac < 1.0
-        ):
-            # nothing started yet: past the designed release the engine flares on all its torque
-            return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
-        s.catch_nm = cmd
-        return cmd
+        if s.catch_nm is None:
+            a0 = max(acting, 0.0)
+            gain = self._catch_gain(te, te_red, d_s + dt, a0, rate, lag + dt)
+            if self.engine_rpm_rate <= 0.0 or left > gain:
+                # past the designed release the engine flares on all its torque
+                return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
+            s.catch_nm = max(self.clutches.commanded_torque(off), 0.0)
+            s.catch_t = t
+            s.red_frac = 1.0
+        a0 = max(acting, s.catch_nm - rate * lag, 0.0)  # the clutch torque acting now
+        lo, hi = te_red, max(t_drv, te_red)
+        if self._catch_gain(te, lo, d_s, a0, rate, 0.0) >= left:
+            limit = lo
+        elif self._catch_gain(te, hi, d_s, a0, rate, 0.0) <= left:
+            limit = hi
+        else:
+            for _ in range(10):
+                mid = 0.5 * (lo + hi)
+                if self._catch_gain(te, mid, d_s, a0, rate, 0.0) < left:
+                    lo = mid
+                else:
+                    hi = mid
+            limit = 0.5 * (lo + hi)
+        self.torque_req = (1, limit, True)
+        s.catch_full_nm = limit
+        cmd = s.catch_nm
+        s.catch_nm = min(cmd + rate * dt, limit) if cmd < limit else max(cmd - rate * dt, limit)
+        return s.catch_nm
 
     def _kickdown_preselect(self, inp: TcuInputs, t: float, g: int) -> int | None:
         """Gear to pre-select on the idle shaft for a kickdown the pedal is heading for (None:
