@@ -35,6 +35,7 @@ RANGES: tuple[tuple[str, float, float, bool], ...] = (
     ("plant.clutch.housing_temp_c", -40.0, 200.0, False),
     ("tcu.cycle_ms", 1.0, 50.0, False),
     ("tcu.upshift.*_jerk_mps3", 0.0, 50.0, True),  # divides: a rate and a phase length
+    ("tcu.downshift.*_jerk_mps3", 0.0, 50.0, True),
     ("tcu.upshift.torque_phase_start_s", 0.0, 0.5, True),
     ("tcu.upshift.torque_phase_end_s", 0.0, 0.5, True),
     ("tcu.upshift.spark_edge_s", 0.0, 0.15, True),

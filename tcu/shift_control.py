@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from tcu.control_limits import (
+    COMMAND_FRAME_S,
     clutch_of,
 )
 from tcu.pid import Pid
@@ -201,10 +202,15 @@ class ShiftControl:
         rate = min(cd.catch_rate_nm_s, self.clutches.rate * te_red / x_red)
         x_meas = inp.cl1_roller_mm if off == 0 else inp.cl2_roller_mm
         acting = mu * self.maps[off].k_of_roller(x_meas)
-        lag, d_s, dt = cd.catch_lead_s, cd.catch_spark_lead_s, self.cycle_s
+        dt = self.cycle_s
+        # (the commands go out in frames of their own period, whatever the cycle: a request
+        # waits half the difference on average, and "a frame later" is the next chance)
+        frame = max(COMMAND_FRAME_S, dt)
+        lag = cd.catch_lead_s + 0.5 * (frame - dt)
+        d_s = cd.catch_spark_lead_s + 0.5 * (frame - dt)
         if s.catch_nm is None:
             a0 = max(acting, 0.0)
-            gain = self._catch_gain(te, te_red, d_s + dt, a0, rate, lag + dt)
+            gain = self._catch_gain(te, te_red, d_s + frame, a0, rate, lag + frame)
             if self.engine_rpm_rate <= 0.0 or left > gain:
                 # past the designed release the engine flares on all its torque
                 return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
@@ -469,18 +475,27 @@ class ShiftControl:
                 s.tp_length = max(by_roller, cd.handover_min_s)
                 self.pid.reset()
             length = s.tp_length
-            u = min(tau / length, 1.0)
-            slip_des = s.tp_slip0_rpm * (1.0 - u)
-            closing = self.engine_inertia * s.tp_slip0_rpm * RAD_S_PER_RPM / length
-            ff = max(min(te, t_drv), 0.0) + (closing if u < 1.0 else 0.0)
+            u = tau / length
+            # (a cosine closing: no closing torque left to vanish as the clutch locks)
+            slip_des = s.tp_slip0_rpm * (1.0 - smooth_step(u))
+            closing = s.tp_slip0_rpm * RAD_S_PER_RPM * smooth_step_rate(u) / length
+            ff = max(min(te, t_drv), 0.0) + self.engine_inertia * closing
             n_e_now = n_e + self.engine_rpm_rate * self.engine_sample_age_s
             hi = self.clutches.max_torque(on)
             total = self.pid.update(n_e_now - n_to - slip_des, self.cycle_s, ff, 0.0, hi)
             # what the off-going roller will have come down to by the next command
+            mu_off = self.adapt.mu_hat(off)
             x_off = max(self.clutches.roller_cmd[off] - self.clutches.rate * dt, 0.0)
-            off_cap = self.adapt.mu_hat(off) * self.maps[off].k_of_roller(x_off)
+            off_cap = mu_off * self.maps[off].k_of_roller(x_off)
+            off_now = self.clutches.commanded_torque(off)
+            # The output's jerk: the oncoming torque's rise through its gear less the
+            # off-going's fall through its own, within handover_jerk_mps3.
+            m = self.model
+            k_on = abs(m.overall_ratio(s.to_gear)) / (m.mass_kg * m.tyre_radius_m)
+            k_off = abs(m.overall_ratio(s.from_gear)) / (m.mass_kg * m.tyre_radius_m)
+            rise = (cd.handover_jerk_mps3 * dt + k_off * max(off_now - off_cap, 0.0)) / k_on
             self.torque_target[off] = 0.0
-            self.torque_target[on] = max(total - off_cap, 0.0)
+            self.torque_target[on] = min(max(total - off_cap, 0.0), self.torque_target[on] + rise)
             k0 = s.red_frac
             k = k0 + (1.0 - k0) * smooth_step(tau / max(s.tp_length * 0.5, 0.02))
             red = t_drv - (t_drv - target) * k
