@@ -181,11 +181,12 @@ def test_power_on_downshift_flare_small(runs, name):
 
 @pytest.mark.xfail(
     strict=False,
-    reason="6-3 kickdowns take 0.74-0.84 s (target 0.6; demo 0.84, kickdown 0.74 and 0.82; "
-    "6-5 and 5-4 take 0.47 and 0.50 s): "
-    "a ~1900-3000 rpm flare on the engine's 150-190 Nm alone needs 0.35-0.45 s (I·Δω/T_e), "
-    "plus the jerk-limited release before it and the hand-over after it; the off-going "
-    "plateau held until the 3rd gear is synchronised adds 0.06-0.09 s (0.68-0.78 without)",
+    reason="6-3 kickdowns take 0.54-0.65 s (target 0.6; demo 0.65, kickdown 0.54 and 0.65; "
+    "6-5 and 5-4 take 0.37 and 0.43 s), the 3rd gear pre-selected from the pedal and the "
+    "flare's end planned: demo's 0.65 s are 0.05 s until the release (off-going roller at "
+    "245 mm/s) lets the engine go, 0.40 s of flare on the engine's 146-193 Nm (I·Δω/T_e), "
+    "0.09 s catching it (67 Nm at the roller's pace, spark at its floor) and 0.11 s of "
+    "hand-over (the off-going roller from 20 mm to zero and its servo lag)",
 )
 def test_kickdown_duration(runs):
     downs = _shifts(runs, "demo", POWER_ON_DOWN) + _shifts(runs, "kickdown", POWER_ON_DOWN)
@@ -193,8 +194,9 @@ def test_kickdown_duration(runs):
 
 
 def test_demo_kickdown_jerk(runs):
-    # The 3rd-gear synchroniser steps the output while the 6-3 flares: the off-going clutch
-    # holds a plateau until the gear is synchronised (8.7 m/s³; 10.5 releasing through it).
+    # The 3rd gear is pre-selected as the pedal heads for the kickdown point: its
+    # synchroniser's steps fall into the release (7.7 m/s³; 8.7 with the plateau held until
+    # it was synchronised during the shift).
     assert _worst(_shifts(runs, "demo", POWER_ON_DOWN), "peak_jerk_mps3") <= 10.0
 
 
