@@ -157,6 +157,7 @@ class ShiftControl:
         self.presel_wait_since = None
         self.pending_gear = None
         preselected = self.gear_target[clutch_of(step_to)] == step_to
+        self.kickdown_gear = None  # (a prediction is for the gear driven in now)
         self.shift = Shift(g, step_to, desired, kind, t, pedal_start_pct=inp.pedal_pct)
         self.shift.preselected = preselected
         self.shift.selected = kind != ShiftType.POWER_ON_DOWNSHIFT or self._engaged(inp, step_to)
