@@ -35,6 +35,7 @@ RANGES: tuple[tuple[str, float, float, bool], ...] = (
     ("plant.clutch.housing_temp_c", -40.0, 200.0, False),
     ("tcu.cycle_ms", 1.0, 50.0, False),
     ("tcu.upshift.*_jerk_mps3", 0.0, 50.0, True),  # divides: a rate and a phase length
+    ("tcu.downshift.*_jerk_mps3", 0.0, 50.0, True),
     ("tcu.upshift.torque_phase_start_s", 0.0, 0.5, True),
     ("tcu.upshift.torque_phase_end_s", 0.0, 0.5, True),
     ("tcu.upshift.spark_edge_s", 0.0, 0.15, True),
@@ -44,6 +45,8 @@ RANGES: tuple[tuple[str, float, float, bool], ...] = (
     ("tcu.upshift.closing_spark_share", 0.0, 1.0, False),
     ("tcu.downshift.sync_plateau_frac", 0.0, 1.0, False),
     ("tcu.downshift.select_*_s", 0.0, 0.5, False),
+    ("tcu.schedule.kickdown_predict_min_rate_pct_s", 0.0, 5000.0, False),
+    ("tcu.schedule.kickdown_predict_*_s", 0.0, 1.0, False),
     ("gearbox.*", 0.0, 20.0, True),
     ("engine.inertia_kgm2", 0.0, 5.0, True),
     ("driveline.*_kgm2", 0.0, 100.0, True),

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass
 
 from tcu.control_limits import (
+    COMMAND_FRAME_S,
     clutch_of,
 )
 from tcu.pid import Pid
@@ -94,6 +95,11 @@ class Shift:
     closing_ref_rate_nm_s: float = 0.0  # the engine torque's fall at the re-plan (a lift)
     release_nm_s: float = 0.0  # rate of that ramp (Nm/s)
     selected: bool = True  # oncoming gear commanded (a power-on downshift may hold it back)
+    preselected: bool = False  # oncoming gear already commanded on its shaft at the decision
+    catch_nm: float | None = None  # power-on downshift: off-going torque catching the flare
+    catch_t: float = 0.0  # ... since then
+    catch_full_nm: float = 0.0  # ... up to this (the engine torque cut back by the spark)
+    tp_slip0_rpm: float | None = None  # power-on downshift: slip at the start of the hand-over
 
     @property
     def up(self) -> bool:
@@ -107,17 +113,11 @@ class ShiftControl:
         step_to = desired
         if clutch_of(desired) == clutch_of(g):
             kick = inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal
-            v = inp.vehicle_speed_kph
-            lower = desired - 1
-            if (
-                desired < g
-                and kick
-                and lower >= 1
-                and self.model.shaft_rpm_at(lower, v) < self.cal.schedule["kickdown_max_rpm"]
-            ):
+            if desired < g and kick:
                 # Skip kickdown onto the same shaft (6→4): one gear further down, on the
                 # other shaft, in one shift rather than a chain through the gear between.
-                step_to = desired = lower
+                step_to = self.schedule.kickdown_step(g, desired, inp.vehicle_speed_kph)
+                desired = min(desired, step_to)
             else:
                 step_to = g + (1 if desired > g else -1)  # same shaft: through the gear between
         if (
@@ -156,10 +156,114 @@ class ShiftControl:
                 return
         self.presel_wait_since = None
         self.pending_gear = None
+        preselected = self.gear_target[clutch_of(step_to)] == step_to
+        self.kickdown_gear = None  # (a prediction is for the gear driven in now)
         self.shift = Shift(g, step_to, desired, kind, t, pedal_start_pct=inp.pedal_pct)
+        self.shift.preselected = preselected
         self.shift.selected = kind != ShiftType.POWER_ON_DOWNSHIFT or self._engaged(inp, step_to)
         self._select_oncoming(inp, self.shift, t)
         self._set_phase(Phase.SHIFT_PREP, t)
+
+    @staticmethod
+    def _catch_gain(te: float, limit: float, spark_in: float, a0: float, rate: float, t0: float):
+        """Angular momentum (Nms) the engine still gains in a catch until its acceleration is
+        zero: its torque ``te`` until the spark limit ``limit`` acts (in ``spark_in`` s), less
+        the off-going clutch torque, ``a0`` until ``t0`` and then rising at ``rate`` up to the
+        limit (where the engine stops gaining)."""
+        if a0 >= limit:
+            return max(te - a0, 0.0) * spark_in if te > a0 else 0.0
+        t_end = t0 + (limit - a0) / rate
+        clutch = a0 * t_end + 0.5 * rate * (t_end - t0) ** 2
+        engine = te * min(spark_in, t_end) + limit * max(t_end - spark_in, 0.0)
+        return max(engine - clutch, 0.0)
+
+    def _flare_catch(
+        self, inp: TcuInputs, s: Shift, off: int, t: float, goal: float, n_e: float, torque: float
+    ) -> float:
+        """End of a power-on downshift's flare, planned instead of followed (once the oncoming
+        gear is engaged and past the designed release): the engine runs up on all its torque
+        and is braked as late as it can be to land on the goal. Two brakes: the spark retard
+        (a limit on the engine torque, acting catch_spark_lead_s after it is asked for, not
+        felt at the output while the clutches slip) and the off-going clutch, its torque
+        rising at catch_rate_nm_s (its command leading it by catch_lead_s) up to that limit,
+        where the engine's acceleration is zero (_catch_gain). The catch starts when, started
+        a cycle later, it would take the engine past the goal even with the spark at its
+        deepest (the torque phase's reduced torque); under way the limit is set each cycle
+        to the one that lands the engine on the goal (the spark is the fine control: an
+        early start costs no flare), the clutch rising towards it."""
+        cd = self.cal.downshift
+        inertia = self.engine_inertia
+        te = inp.engine_torque_nm
+        t_drv = max(s.driver_torque_nm, te, 0.0)
+        te_red = max(s.driver_torque_nm, 0.0) * (1.0 - cd.torque_reduction)
+        left = (goal - n_e) * RAD_S_PER_RPM * inertia  # Nms still to go
+        mu = self.adapt.mu_hat(off)
+        # (no faster than the roller can give it: the secant of the map up to that torque)
+        x_red = max(self.maps[off].roller_for_torque(mu, te_red), 1e-3)
+        rate = min(cd.catch_rate_nm_s, self.clutches.rate * te_red / x_red)
+        x_meas = inp.cl1_roller_mm if off == 0 else inp.cl2_roller_mm
+        acting = mu * self.maps[off].k_of_roller(x_meas)
+        dt = self.cycle_s
+        # (the commands go out in frames of their own period, whatever the cycle: a request
+        # waits half the difference on average, and "a frame later" is the next chance)
+        frame = max(COMMAND_FRAME_S, dt)
+        lag = cd.catch_lead_s + 0.5 * (frame - dt)
+        d_s = cd.catch_spark_lead_s + 0.5 * (frame - dt)
+        if s.catch_nm is None:
+            a0 = max(acting, 0.0)
+            gain = self._catch_gain(te, te_red, d_s + frame, a0, rate, lag + frame)
+            if self.engine_rpm_rate <= 0.0 or left > gain:
+                # past the designed release the engine flares on all its torque
+                return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
+            s.catch_nm = max(self.clutches.commanded_torque(off), 0.0)
+            s.catch_t = t
+            s.red_frac = 1.0
+        a0 = max(acting, s.catch_nm - rate * lag, 0.0)  # the clutch torque acting now
+        lo, hi = te_red, max(t_drv, te_red)
+        if self._catch_gain(te, lo, d_s, a0, rate, 0.0) >= left:
+            limit = lo
+        elif self._catch_gain(te, hi, d_s, a0, rate, 0.0) <= left:
+            limit = hi
+        else:
+            for _ in range(10):
+                mid = 0.5 * (lo + hi)
+                if self._catch_gain(te, mid, d_s, a0, rate, 0.0) < left:
+                    lo = mid
+                else:
+                    hi = mid
+            limit = 0.5 * (lo + hi)
+        self.torque_req = (1, limit, True)
+        s.catch_full_nm = limit
+        cmd = s.catch_nm
+        s.catch_nm = min(cmd + rate * dt, limit) if cmd < limit else max(cmd - rate * dt, limit)
+        return s.catch_nm
+
+    def _kickdown_preselect(self, inp: TcuInputs, t: float, g: int) -> int | None:
+        """Gear to pre-select on the idle shaft for a kickdown the pedal is heading for (None:
+        the usual next gear). Predicted from pedal and pedal rate (ShiftSchedule); kept for
+        kickdown_predict_hold_s after the last prediction (the pedal may slow down just before
+        the kickdown point), then the idle shaft goes back to its usual gear."""
+        cal = self.cal.schedule
+        kd = self.schedule.predicted_kickdown(
+            g, inp.vehicle_speed_kph, inp.pedal_pct, self.pedal_rate
+        )
+        if kd is not None and self.deg.gear_allowed(kd):
+            self.kickdown_gear, self.kickdown_gear_t = kd, t
+        elif self.kickdown_gear is not None and (
+            t - self.kickdown_gear_t > cal["kickdown_predict_hold_s"]
+            or self.kickdown_gear >= g
+            or clutch_of(self.kickdown_gear) == clutch_of(g)
+        ):
+            self.kickdown_gear = None
+        return self.kickdown_gear
+
+    def _kickdown_clamp(self, inp: TcuInputs, hold: float) -> float:
+        """Clamp of the driving clutch while a kickdown is expected: a small margin over the
+        engine torque a little ahead (it rises with the pedal), so that the release at the
+        decision starts from near the torque carried instead of a roller's travel above."""
+        cal = self.cal.schedule
+        te = inp.engine_torque_nm + max(self.engine_torque_rate, 0.0) * cal["kickdown_clamp_lead_s"]
+        return min(hold, max(te + cal["kickdown_clamp_margin_nm"], self.cal.clutch_hold_min_nm))
 
     def _select_oncoming(self, inp: TcuInputs, s: Shift, t: float) -> None:
         """Command the oncoming gear. A power-on downshift holds it back (the shaft keeps the
@@ -248,6 +352,7 @@ class ShiftControl:
             # own ramp keeps it above the torque it must still carry).
             ready = (
                 s.kind == ShiftType.POWER_ON_UPSHIFT
+                or (s.kind == ShiftType.POWER_ON_DOWNSHIFT and s.preselected)
                 or self.clutches.roller_cmd[off] <= x_target + 0.3
                 or tau > 0.3
             )
@@ -306,7 +411,9 @@ class ShiftControl:
             if s.kind == ShiftType.POWER_ON_DOWNSHIFT and s.red_end > 0.0:
                 # Torque reduction of the downshift's torque phase fades out.
                 x = ramp(tau / cd.reduction_fade_s)
-                red = s.driver_torque_nm - s.red_end * (1.0 - smooth_step(x))
+                # (a straight ramp: the restored torque is felt in the new gear at once, its
+                # jerk the ramp's slope rather than a cosine's peak π/2 times that)
+                red = s.driver_torque_nm - s.red_end * (1.0 - x)
                 self.torque_req = (1, red, True) if x < 1.0 else (0, 0.0, False)
             slip = abs(n_e - n_to)
             if tau >= cu.lockup_s and (slip < 15.0 or tau > 0.3):
@@ -354,21 +461,49 @@ class ShiftControl:
         n_to = self._shaft_rpm(inp, s.to_gear)
         if s.kind == ShiftType.POWER_ON_DOWNSHIFT:
             s.driver_torque_nm = max(s.driver_torque_nm, self.te_free)
-            # After the inertia phase: the oncoming clutch takes the engine torque over an
-            # S-curve while the off-going one releases; the engine torque is cut back so the
-            # flare closes onto the oncoming shaft.
-            x = smooth_step(tau / s.tp_length)
+            # After the inertia phase: the off-going clutch opens as fast as its roller goes
+            # and the oncoming one takes what it gives up (their rollers move at the same
+            # pace over maps of about the same slope here: the output's jerk is that pace
+            # times the two gears' difference), both together carrying what the engine gives
+            # (its torque cut back by the spark) plus what closes the slip left from the
+            # flare to zero as the off-going opens (PI on that slip's trajectory): the
+            # oncoming clutch locks as the off-going one is open.
             t_drv = max(s.driver_torque_nm, 0.0)
             target = t_drv * (1.0 - cd.torque_reduction)
-            hold = target + 10.0  # a little above the reduced engine torque: pulls the flare in
-            self.torque_target[on] = x * hold
-            self.torque_target[off] = hold * (1.0 - x)  # not more: it would drag the engine down
+            if s.tp_slip0_rpm is None:
+                s.tp_slip0_rpm = max(n_e - n_to, 0.0)
+                by_roller = self.clutches.roller_cmd[off] / self.clutches.rate
+                s.tp_length = max(by_roller, cd.handover_min_s)
+                self.pid.reset()
+            length = s.tp_length
+            u = tau / length
+            # (a cosine closing: no closing torque left to vanish as the clutch locks)
+            slip_des = s.tp_slip0_rpm * (1.0 - smooth_step(u))
+            closing = s.tp_slip0_rpm * RAD_S_PER_RPM * smooth_step_rate(u) / length
+            ff = max(min(te, t_drv), 0.0) + self.engine_inertia * closing
+            n_e_now = n_e + self.engine_rpm_rate * self.engine_sample_age_s
+            hi = self.clutches.max_torque(on)
+            total = self.pid.update(n_e_now - n_to - slip_des, self.cycle_s, ff, 0.0, hi)
+            # what the off-going roller will have come down to by the next command
+            mu_off = self.adapt.mu_hat(off)
+            x_off = max(self.clutches.roller_cmd[off] - self.clutches.rate * dt, 0.0)
+            off_cap = mu_off * self.maps[off].k_of_roller(x_off)
+            off_now = self.clutches.commanded_torque(off)
+            # The output's jerk: the oncoming torque's rise through its gear less the
+            # off-going's fall through its own, within handover_jerk_mps3.
+            m = self.model
+            k_on = abs(m.overall_ratio(s.to_gear)) / (m.mass_kg * m.tyre_radius_m)
+            k_off = abs(m.overall_ratio(s.from_gear)) / (m.mass_kg * m.tyre_radius_m)
+            rise = (cd.handover_jerk_mps3 * dt + k_off * max(off_now - off_cap, 0.0)) / k_on
+            self.torque_target[off] = 0.0
+            self.torque_target[on] = min(max(total - off_cap, 0.0), self.torque_target[on] + rise)
             k0 = s.red_frac
             k = k0 + (1.0 - k0) * smooth_step(tau / max(s.tp_length * 0.5, 0.02))
             red = t_drv - (t_drv - target) * k
             self.torque_req = (1, red, True)
             s.red_end = t_drv - red
-            if tau >= s.tp_length and (abs(n_e - n_to) < cd.lock_slip_rpm or tau > 0.35):
+            opened = self.clutches.roller_cmd[off] <= 0.0
+            if tau >= s.tp_length and opened and abs(n_e - n_to) < cd.lock_slip_rpm or tau > 0.35:
                 self._set_phase(Phase.LOCKUP, t)
             return
         if s.kind == ShiftType.POWER_ON_UPSHIFT:
@@ -816,7 +951,8 @@ class ShiftControl:
             # so the off-going clutch does not have to catch the full engine torque.
             x0 = 1.0 - cd.reduction_early_frac
             xr = (tau + cu.reduction_lead_s) / length
-            if xr > x0 and (n_e >= 0.9 * goal or s.red_frac > 0.0):
+            planned = self._engaged(inp, s.to_gear)  # the catch plans it (_flare_catch)
+            if xr > x0 and (n_e >= 0.9 * goal or s.red_frac > 0.0) and not planned:
                 t_drv = max(s.driver_torque_nm, 0.0)
                 k = max(smooth_step((xr - x0) / max(1.0 - x0, 1e-3)), s.red_frac, 1e-3)
                 s.red_frac = k
@@ -837,7 +973,7 @@ class ShiftControl:
             self._select_oncoming(inp, s, t)
             n_sync = self._shaft_rpm(inp, s.to_gear)
             synced = n_sync > self._gear_rpm(inp, s.to_gear) - cd.sync_done_rpm
-            if not synced and not self._engaged(inp, s.to_gear):
+            if not synced and not self._engaged(inp, s.to_gear) and not s.preselected:
                 torque = max(torque, cd.sync_plateau_frac * max(s.driver_torque_nm, 0.0))
                 busy = inp.odd_sync_busy if shaft_of(s.to_gear) == 1 else inp.even_sync_busy
                 spin = 0.0 < s.n_to_prev_rpm < n_sync - cd.sync_spin_rpm_s * dt
@@ -847,14 +983,22 @@ class ShiftControl:
                         s.sync_hold_nm = self.maps[off].torque_nm(self.adapt.mu_hat(off), x)
                     torque = max(torque, s.sync_hold_nm)
             s.n_to_prev_rpm = n_sync
+            if self._engaged(inp, s.to_gear) and not capped:
+                torque = self._flare_catch(inp, s, off, t, goal, n_e_now, torque)
         self.torque_target[ctl] = torque
         self.torque_target[on if ctl == off else off] = 0.0
         if down_on:
             settled = x >= 1.0 or self.engine_rpm_rate < 800.0  # not still shooting up
-            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) and x > 0.6 and settled or x > 1.6
+            # (a planned catch: once the off-going clutch carries the reduced engine torque or
+            # the engine no longer rises)
+            caught = s.catch_nm is not None and (
+                s.catch_nm >= s.catch_full_nm - 2.0 or self.engine_rpm_rate < 300.0
+            )
+            ready = caught if s.catch_nm is not None else x > 0.6 and settled
+            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) and ready
+            near = near or x > 1.6
             if near and self._engaged(inp, s.to_gear):
                 s.off_torque_start_nm = torque
-                s.tp_length = cd.torque_phase_s
                 self._set_phase(Phase.TORQUE_PHASE, t)
             return
         slip = abs(n_e - n_to)
