@@ -13,6 +13,10 @@ reads and sleeps per cycle and an estimate of the system calls per cycle.
   read and the sleep (clock_gettime + clock_nanosleep) are system calls there (~20 µs
   each, DESIGN.md §5); the estimate is recv + send + clock reads + 2·sleeps.
 
+Beside the nodes runs the witness, an idle cyclic loop (every 1 ms, the nodes' priority;
+row ``idle``): its late wake-ups (> 2 ms) are the machine's stalls. After each run a line
+says how many of each node's overruns overlap one of them.
+
 Usage: tools/bench_realtime.py [--duration 60] [--cycles 10,5] [--no-native] [--no-uml]
 """
 
@@ -112,15 +116,19 @@ def uml_host_wrapper(fifo: int | None, nice: int | None, cpus: str | None) -> li
     return wrap
 
 
-# The witness: the same cyclic executive with nothing to do, run beside the nodes (natively
-# as a process of its own, in UML as a third process in the guest). Its late wake-ups are
-# what the operating system alone gives; an overrun of a node that falls on one of them is
-# the machine's, not the node's.
+# The witness: a cyclic executive with nothing to do, run beside the nodes (natively as a
+# process of its own, in UML as a third process in the guest) every WITNESS_PERIOD_MS, with
+# the nodes' priority. Its wake-ups later than WITNESS_LATE_MS are what the operating
+# system alone gives; an overrun of a node that overlaps one of them is the machine's (the
+# whole process or guest did not run), not the node's.
+WITNESS_PERIOD_MS = 1.0
+WITNESS_LATE_MS = 2.0
 IDLE_LOOP = (
     "import json, sys; from tcu.realtime.cyclic_executive import CyclicExecutive; "
-    "period, duration = float(sys.argv[1]), float(sys.argv[2]); "
+    "period, duration, late = float(sys.argv[1]), float(sys.argv[2]), float(sys.argv[5]); "
     "prio, out = sys.argv[3], sys.argv[4]; "
-    "ex = CyclicExecutive(period, lambda t: None, rt_priority=int(prio) or None); "
+    "ex = CyclicExecutive(period, lambda t: None, rt_priority=int(prio) or None, "
+    "late_threshold_s=late); "
     "st = ex.run(duration); open(out, 'w').write(json.dumps(st.summary()))"
 )
 
@@ -130,16 +138,18 @@ def witness_cmd(cycle_ms: float, duration: float, rt_priority: int | None, out: 
         sys.executable,
         "-c",
         IDLE_LOOP,
-        str(cycle_ms / 1000.0),
+        str(min(cycle_ms, WITNESS_PERIOD_MS) / 1000.0),
         str(duration),
         str(rt_priority or 0),
         str(out),
+        str(WITNESS_LATE_MS / 1000.0),
     ]
 
 
 def shared_stalls(node: dict, idle: dict | None, margin_s: float = 0.001) -> tuple[int, int]:
     """(late cycles that overran, how many of them overlap a late wake-up of the idle loop
     running beside the node on the same clock). A stall both share is the machine's."""
+
     events = [e for e in node.get("late_events", []) if e[3] > 0]
     if idle is None:
         return len(events), 0
@@ -265,7 +275,7 @@ def main(argv=None) -> int:
             for node in ("tcu", "plant"):
                 print(row(label, c, node, r[node]))
             if r["idle"] is not None:
-                print(row(label, c, "idle", r["idle"]))
+                print(row(label, min(c, WITNESS_PERIOD_MS), "idle", r["idle"]))
             shares = []
             for node in ("tcu", "plant"):
                 n, shared = shared_stalls(r[node], r["idle"])

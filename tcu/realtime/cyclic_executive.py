@@ -242,6 +242,7 @@ class CyclicExecutive:
         *,
         rt_priority: int | None = None,
         stats_capacity: int = 1 << 16,
+        late_threshold_s: float | None = None,
         gc_interval_s: float = 1.0,
         manage_gc: bool = True,
         clock: Callable[[], float] = time.monotonic,
@@ -254,6 +255,8 @@ class CyclicExecutive:
         self.cycle = cycle
         self.rt_priority = rt_priority
         self.stats = CycleStats(period_s, stats_capacity)
+        # a wake-up this late is kept as a late event (default: half a period)
+        self.late_threshold_s = 0.5 * period_s if late_threshold_s is None else late_threshold_s
         self.gc_every = max(1, round(gc_interval_s / period_s))
         self.manage_gc = manage_gc
         self.clock = clock
@@ -284,7 +287,7 @@ class CyclicExecutive:
             _gc_acquire()
         gc_every = self.gc_every
         since_gc = 0
-        half_period = 0.5 * period
+        late_threshold = self.late_threshold_s
         n_end = math.inf if duration_s is None else max(1, math.ceil(duration_s / period - 1e-9))
         try:
             now = clock()
@@ -320,7 +323,7 @@ class CyclicExecutive:
                         st.note_late(deadline, now - deadline, end - now, k_next - k)
                     k = k_next
                 else:
-                    if now - deadline > half_period:
+                    if now - deadline > late_threshold:
                         st.note_late(deadline, now - deadline, end - now, 0)
                     since_gc += 1
                     if (
