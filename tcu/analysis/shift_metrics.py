@@ -25,16 +25,25 @@ previous sample (so a chained skip shift 6→5→4 gives two shifts). Its *segme
 phase leaves 4..7 or the next shift starts; ``t_leave`` is the time of the first sample after the
 segment (the last sample time if the trace ends inside it).
 
-``t_end`` with truth columns (``cl1_locked`` and ``cl2_locked`` present): the first sample at or
-after ``t_start`` where the oncoming clutch is locked and ``|off-going clutch torque| < 2 Nm``,
-searched up to ``min(t_leave + 1.0 s, next shift's t_start)``. A condition that is already true
-at ``t_start`` does not count: it must first be seen false (this only matters for shifts whose
-two gears share a clutch, e.g. a 6→4 re-selection; there the torque condition is dropped and,
-if ``odd_gear``/``even_gear`` exist, the oncoming shaft must have the ``to`` gear engaged). No
-such sample → ``t_end = t_leave`` and ``completed = False``.
+``t_end`` with lock columns (``cl1_locked`` and ``cl2_locked`` present: the plant's truth in a
+simulation trace, synthesized from the speeds and roller positions by
+``tcu.replay.log_analysis`` for a CAN log): the first sample at or after ``t_start`` where the
+oncoming clutch is locked and ``|off-going clutch torque| < 2 Nm`` (see "Off-going torque"
+below), searched up to ``min(t_leave + 1.0 s, next shift's t_start)``. A condition that is
+already true at ``t_start`` does not count: it must first be seen false (this only matters for
+shifts whose two gears share a clutch, e.g. a 6→4 re-selection; there the torque condition is
+dropped and, if ``odd_gear``/``even_gear`` exist, the oncoming shaft must have the ``to`` gear
+engaged). No such sample → ``t_end = t_leave`` and ``completed = False``.
 
-``t_end`` without lock columns (CAN log): ``t_end = t_leave``; ``completed`` is True when the
-segment went through LOCKUP (7) and the phase after it is LOCKED (3) or another shift (4..7).
+``t_end`` without lock columns (e.g. a CAN log without the shaft speeds): ``t_end = t_leave``;
+``completed`` is True when the segment went through LOCKUP (7) and the phase after it is LOCKED
+(3) or another shift (4..7).
+
+Off-going torque (the 2 Nm condition only): the true ``cl*_torque_nm``, else
+``cl*_capacity_est_nm`` (a CAN log: the clutch model's capacity at the measured roller position
+with the TCU's learned μ, an upper bound of ``|T|`` that equals it while the clutch slips, as a
+released off-going clutch does), else the estimate ``cl*_torque_est_nm``. NaN counts as
+released. Which column was used is in ``report["sources"]["offgoing_torque"]``.
 
 Shift type: ``shift_type`` at ``t_start`` if it is 1..4, else the first non-zero code in the
 segment; if none, inferred: upshift when ``to > from``, power-on when ``engine_torque_nm`` at
@@ -71,8 +80,8 @@ shift (M < 0) the hole is the loss of *braking* torque magnitude (a torque that 
 gives > 100 %). ``hole = 0`` when ``|M| <= 10 Nm``.
 
 Clutch torque source: ``cl*_torque_nm`` (truth); a trace without it (CAN log) falls back to the
-TCU's ``cl*_torque_est_nm`` for t_end, tie-up and energy. Which source was used is in
-``report["sources"]``.
+TCU's ``cl*_torque_est_nm`` for tie-up and energy (t_end: see "Off-going torque"). Which source
+was used is in ``report["sources"]``.
 
 Launch: every maximal run of phases CREEP (1) / LAUNCH (2) that contains LAUNCH is one launch.
 It starts at the run's first sample if the run begins in CREEP with the vehicle stationary
@@ -98,7 +107,10 @@ Columns each metric needs (missing → the metric is None, nothing raises)
 =====================  ==========================================================================
 everything             ``t_s``; launches and shifts need ``tcu_phase``
 shift from/to          ``shift_from``/``shift_to`` (fallback ``gear``/``target_gear`` at t_start)
-t_end by lock          ``cl1_locked``, ``cl2_locked`` (+ clutch torque for the 2 Nm condition)
+t_end by lock          ``cl1_locked``, ``cl2_locked`` (truth; a log: 1 where the shaft holds engine
+                       speed, see ``log_analysis.synthesize_clutch_states``) + off-going torque
+                       for the 2 Nm condition: ``cl*_torque_nm``, else ``cl*_capacity_est_nm``
+                       (a log: μ_nominal · MuCorrection · K(roller)), else ``cl*_torque_est_nm``
 peak_jerk_mps3         ``vehicle_accel_mps2`` or ``vehicle_speed_kph``
 engine_flare_rpm       ``engine_speed_rpm`` and the relevant ``shaft*_speed_rpm``
 tie_up_kj              off-going clutch torque, its ``shaft*_speed_rpm``, drum or engine speed
@@ -365,6 +377,16 @@ class _Signals:
             arr, src = tr.first(f"cl{k}_torque_nm", f"cl{k}_torque_est_nm")
             self.torque[k] = arr
             torque_src[f"cl{k}"] = src
+        # The off-going torque of the t_end rule: truth, else the modelled capacity (a log:
+        # a bound on |T| that equals it while the clutch slips), else the estimate.
+        self.release_torque: dict[int, np.ndarray | None] = {}
+        release_src: dict[str, str | None] = {}
+        for k in (1, 2):
+            arr, src = tr.first(
+                f"cl{k}_torque_nm", f"cl{k}_capacity_est_nm", f"cl{k}_torque_est_nm"
+            )
+            self.release_torque[k] = arr
+            release_src[f"cl{k}"] = src
         l1, l2 = tr.get("cl1_locked"), tr.get("cl2_locked")
         self.locked = None if l1 is None or l2 is None else {1: l1 > 0.5, 2: l2 > 0.5}
         self.out_torque = tr.get("output_torque_nm")
@@ -378,6 +400,7 @@ class _Signals:
             "accel": accel_src,
             "clutch_input_speed": w_in_src,
             "clutch_torque": torque_src,
+            "offgoing_torque": release_src,
         }
 
     def engaged(self, clutch: int) -> np.ndarray | None:
@@ -495,7 +518,7 @@ def _lock_end(
     j1 = max(j1, s + 1)
     cond = sig.locked[on][s:j1].copy()
     if off is not None and off != on:
-        tq = sig.torque[off]
+        tq = sig.release_torque[off]
         if tq is not None:
             cond &= ~(np.abs(tq[s:j1]) >= OFFGOING_RELEASED_NM)  # NaN counts as released
     elif off == on:

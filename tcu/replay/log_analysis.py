@@ -7,8 +7,10 @@ the latest frame at or before the sample time, NaN before the first frame and wh
 is older than its DBC timeout. From that trace it runs the TCU's clutch-torque estimator
 (:class:`tcu.clutch_torque_estimator.ClutchTorqueEstimator` with the nominal vehicle model, the
 clutch maps and on-line friction learning, as seed §8.5.4 does with proving-ground data) to get
-its own clutch torques, computes :func:`tcu.analysis.shift_metrics.compute_report` and writes
-the plots.
+its own clutch torques, synthesizes the clutch states the metrics' ``t_end`` rule needs
+(:func:`synthesize_clutch_states`: ``cl1/2_locked`` from engine vs shaft speed,
+``cl1/2_capacity_est_nm`` from the roller positions), computes
+:func:`tcu.analysis.shift_metrics.compute_report` and writes the plots.
 
 Trace columns (``TRACE_SIGNALS`` maps the plain ones to ``MESSAGE.Signal``): ``shift_from`` /
 ``shift_to`` are ``TCU_STATUS.ShiftFromGear`` / ``TargetGear`` while ``tcu_phase`` is a shift
@@ -73,9 +75,25 @@ TRACE_SIGNALS: dict[str, tuple[str, str]] = {
     "mu_corr1": ("TCU_TIMING", "MuCorrection1"),
     "mu_corr2": ("TCU_TIMING", "MuCorrection2"),
 }
-DERIVED_COLUMNS = ("shift_from", "shift_to", "cl1_torque_est_nm", "cl2_torque_est_nm")
+DERIVED_COLUMNS = (
+    "shift_from",
+    "shift_to",
+    "cl1_torque_est_nm",
+    "cl2_torque_est_nm",
+    "cl1_locked",
+    "cl2_locked",
+    "cl1_capacity_est_nm",
+    "cl2_capacity_est_nm",
+)
 TRACE_COLUMNS = ("t_s", *TRACE_SIGNALS, *DERIVED_COLUMNS)
 SHIFT_PHASES = (4, 5, 6, 7)
+# Lock-up from speeds (see synthesize_clutch_states): a clutch is locked at every sample of a
+# window LOCK_HOLD_S long in which each slip |engine - shaft| is within LOCK_SLIP_RPM, the mean
+# slip within LOCK_MEAN_SLIP_RPM and the modelled capacity at least LOCK_MIN_CAPACITY_NM.
+LOCK_SLIP_RPM = 15.0
+LOCK_MEAN_SLIP_RPM = 4.0
+LOCK_HOLD_S = 0.04
+LOCK_MIN_CAPACITY_NM = 10.0
 _EPS = 1e-6  # candump timestamps have microseconds
 # What the estimator needs at a sample (else that sample has no estimate: NaN).
 _ESTIMATOR_INPUTS = (
@@ -248,6 +266,98 @@ def estimate_clutch_torque(trace: dict, cfg: dict, dt_s: float) -> dict[str, Any
     }
 
 
+def _lock_from_slip(slip: np.ndarray, hold: int, can_hold: np.ndarray | None = None) -> np.ndarray:
+    """Samples inside some window of `hold` consecutive samples whose slips are all within
+    LOCK_SLIP_RPM and whose mean is within LOCK_MEAN_SLIP_RPM, and where `can_hold` (if given)
+    is True at every sample (NaN slip: not locked)."""
+    n = len(slip)
+    locked = np.zeros(n, dtype=bool)
+    if n < hold:
+        return locked
+    ok = np.isfinite(slip)
+    if can_hold is not None:
+        ok &= can_hold
+    s = np.where(ok, slip, np.inf)
+    win = np.lib.stride_tricks.sliding_window_view(s, hold)
+    good = np.all(np.abs(win) <= LOCK_SLIP_RPM, axis=1)
+    with np.errstate(invalid="ignore"):
+        good &= np.abs(win.mean(axis=1)) <= LOCK_MEAN_SLIP_RPM
+    # dilate each good window start over the window's samples
+    starts = np.flatnonzero(good)
+    cover = np.zeros(n + 1, dtype=np.int64)
+    np.add.at(cover, starts, 1)
+    np.add.at(cover, starts + hold, -1)
+    return np.cumsum(cover[:n]) > 0
+
+
+def synthesize_clutch_states(trace: dict, cfg: dict, dt_s: float) -> dict[str, Any]:
+    """The clutch states a log can only approximate, for shift_metrics' t_end rule.
+
+    ``cl{k}_locked`` (1/0): clutch k is locked where its input shaft runs at engine speed, held,
+    with the capacity to hold it: at every sample of a ``LOCK_HOLD_S`` window in which each
+    ``|engine - shaft k|`` is within ``LOCK_SLIP_RPM``, the window's mean slip within
+    ``LOCK_MEAN_SLIP_RPM`` and ``cl{k}_capacity_est_nm`` at least ``LOCK_MIN_CAPACITY_NM``.
+    The per-sample bound covers the sensors (2 rpm noise on each speed, 0.25 rpm LSB) and the
+    engine-vs-drum oscillation of the torsional damper that lock-up excites (up to about 15 rpm),
+    which a locked clutch averages out; the mean bound rejects a clutch still slipping slowly
+    towards lock-up, whose slip keeps its sign; the capacity bound rejects a shaft that merely
+    passes engine speed with its clutch (nearly) open, as in a power-off upshift, where the engine
+    falls to the oncoming shaft before that clutch closes. NaN speeds count as not locked; without
+    roller positions the capacity bound is dropped. The bounds were chosen on 27 `tcu sim` runs
+    (9 scenarios, 3 noise seeds, μ × 0.75): 313 shifts and 52 launches, t_end within 30 ms of
+    the plant's lock for all but two WLTC upshifts where the plant locks for a single sample
+    and slips again. What no speed sensor resolves is the 10-20 ms before lock-up where the true
+    slip is a few rpm: these t_ends come out one or two samples early.
+
+    ``cl{k}_capacity_est_nm``: the clutch model's capacity at the measured roller position,
+    ``mu_nominal * MuCorrection{k} * K_k(roller)`` (the TCU's learned correction from
+    TCU_TIMING, 1.0 where that is missing). A clutch cannot carry more than its capacity and
+    carries exactly that while it slips, which an off-going clutch does when it is released, so
+    shift_metrics' "off-going torque below 2 Nm" uses it in place of the true torque.
+
+    Columns are added only where their inputs are in the log (any finite sample); without them
+    shift_metrics falls back to ``t_end = t_leave``. Returns what was synthesized."""
+    n = len(trace["t_s"])
+    made: dict[str, Any] = {}
+    geo = geometries_from_config(cfg["clutch"])
+    mu_nominal = cfg["clutch"]["mu_nominal"]
+    caps: dict[int, np.ndarray] = {}
+    for k in (1, 2):
+        x = trace.get(f"cl{k}_roller_mm")
+        if x is None or not np.isfinite(x).any():
+            caps = {}
+            break
+        cmap = ClutchMap(geo[k - 1])
+        kk = np.interp(np.clip(x, 0.0, None), cmap.roller_mm, cmap.k_nm)
+        corr = trace.get(f"mu_corr{k}")
+        corr = np.ones(n) if corr is None else np.where(np.isfinite(corr), corr, 1.0)
+        caps[k] = np.where(np.isfinite(x), mu_nominal * corr * kk, np.nan)
+    for k, cap in caps.items():
+        trace[f"cl{k}_capacity_est_nm"] = cap
+    if caps:
+        made["capacity"] = "mu_nominal * mu_corr * K(roller)"
+
+    eng = trace.get("engine_speed_rpm")
+    shafts = [trace.get(f"shaft{k}_speed_rpm") for k in (1, 2)]
+    if eng is None or any(sh is None or not np.isfinite(eng - sh).any() for sh in shafts):
+        return made
+    hold = max(2, int(round(LOCK_HOLD_S / dt_s)))
+    for k in (1, 2):
+        can_hold = None
+        if k in caps:
+            with np.errstate(invalid="ignore"):
+                can_hold = ~(caps[k] < LOCK_MIN_CAPACITY_NM)  # NaN capacity: no objection
+        locked = _lock_from_slip(eng - shafts[k - 1], hold, can_hold)
+        trace[f"cl{k}_locked"] = locked.astype(float)
+    made["locked"] = {
+        "from": "engine_speed_rpm - shaft*_speed_rpm" + (", cl*_capacity_est_nm" if caps else ""),
+        "slip_rpm": LOCK_SLIP_RPM,
+        "mean_slip_rpm": LOCK_MEAN_SLIP_RPM,
+        "hold_s": hold * dt_s,
+    }
+    return made
+
+
 def _rms_diff(a: np.ndarray, b: np.ndarray) -> dict[str, Any]:
     ok = np.isfinite(a) & np.isfinite(b) & ((np.abs(a) > 5.0) | (np.abs(b) > 5.0))
     if not ok.any():
@@ -314,6 +424,7 @@ def analyze_log(
         raise ValueError(f"{path}: no frames of the DBC's messages in the log")
     trace = sample_trace(decoded, codec, dt_s)
     est_stats = estimate_clutch_torque(trace, cfg, dt_s)
+    synthesized = synthesize_clutch_states(trace, cfg, dt_s)
     metrics = (
         compute_report(trace)
         if len(trace["t_s"]) > 2
@@ -332,6 +443,7 @@ def analyze_log(
         "shifts": metrics["shifts"],
         "summary": metrics.get("summary", {}),
         "estimator": {**est_stats, "vs_tcu_estimate": _vs_tcu_estimate(trace, decoded)},
+        "synthesized": synthesized,
         "metrics_report": metrics,
     }
     if out_dir is not None:
