@@ -317,6 +317,93 @@ def test_analyze_estimated_clutch_torque_vs_sim_truth(sim_log, analysis):
     assert err["rms_error_nm"] <= 10.0, err
 
 
+# Shift and launch ends from the bus alone. The sim's t_end is the plant's lock of the oncoming
+# clutch with the off-going torque below 2 Nm; analyze sees the lock as the shaft running at
+# engine speed (2 rpm noise on each speed, the damper's engine-vs-drum oscillation of up to
+# ~15 rpm at lock-up) and the release as the modelled capacity at the measured roller. Both are
+# on the 10 ms sample grid, and the true slip sits within a few rpm of zero for 10-20 ms before
+# the plant locks, which no speed sensor resolves: 30 ms is three samples. Measured on demo and
+# wot (seed 0): every shift and launch within 20 ms (30 ms over 27 runs of 9 scenarios, 3 seeds
+# and mu_scale 0.75: 313 shifts and 52 launches, except two WLTC upshifts whose plant locks for
+# one sample at 3 Nm of capacity and slips again).
+T_END_TOLERANCE_S = 0.030
+
+
+@pytest.fixture(scope="module", params=["demo", "wot"])
+def full_run(request, tmp_path_factory):
+    from plant_sim.lockstep_runner import LockstepRunner
+    from plant_sim.scenario import load_scenario
+
+    d = tmp_path_factory.mktemp(f"full-{request.param}")
+    scenario = load_scenario(request.param)
+    LockstepRunner(load_config(), scenario, bus_log=d / "bus.log", trace_csv=d / "trace.csv").run(
+        scenario.duration_s
+    )
+    sim_report = compute_report(_read_trace(d / "trace.csv"))
+    return d / "bus.log", sim_report, analyze_log(d / "bus.log", load_config()).report
+
+
+def _t_leave(trace: dict, t_start: float) -> float:
+    """The first sample after t_start whose TCU phase is not a shift phase."""
+    t, phase = trace["t_s"], trace["tcu_phase"]
+    after = np.flatnonzero((t > t_start + 1e-9) & ~np.isin(phase, (4, 5, 6, 7)))
+    return float(t[after[0]]) if len(after) else float(t[-1])
+
+
+def test_analyze_shift_and_launch_ends_match_the_sim(full_run):
+    _, want, rep = full_run
+    assert rep["metrics_report"]["sources"]["t_end"] == "clutch_lock"
+    assert rep["metrics_report"]["sources"]["offgoing_torque"] == {
+        "cl1": "cl1_capacity_est_nm",
+        "cl2": "cl2_capacity_est_nm",
+    }
+    got = rep["shifts"]
+    assert len(want["shifts"]) >= 6
+    assert len(got) == len(want["shifts"])
+    for a, b in zip(got, want["shifts"], strict=True):
+        what = f"{b['from']}->{b['to']} at {b['t_start']:.2f} s"
+        assert (a["from"], a["to"], a["type"]) == (b["from"], b["to"], b["type"]), what
+        assert abs(a["t_start"] - b["t_start"]) <= 0.020, what
+        assert abs(a["t_end"] - b["t_end"]) <= T_END_TOLERANCE_S + 1e-6, what
+        assert abs(a["duration_s"] - b["duration_s"]) <= T_END_TOLERANCE_S + 0.020 + 1e-6, what
+        assert a["completed"] and b["completed"], what
+    assert len(rep["launches"]) == len(want["launches"]) >= 1
+    for a, b in zip(rep["launches"], want["launches"], strict=True):
+        assert abs(a["t_start"] - b["t_start"]) <= 0.020
+        assert abs(a["t_end"] - b["t_end"]) <= T_END_TOLERANCE_S + 1e-6
+
+
+def test_analyze_without_speed_or_roller_frames_falls_back(full_run, tmp_path):
+    """No TRANS_SPEEDS: no lock can be seen, t_end is the TCU leaving its shift phases. No
+    CLUTCH_GEAR_STATUS: locks from the speeds alone, the off-going clutch's torque unknown
+    (counts as released)."""
+    log, want, _ = full_run
+    lines = log.read_text().splitlines()
+    for drop, name in ((0x110, "TRANS_SPEEDS"), (0x130, "CLUTCH_GEAR_STATUS")):
+        cut = tmp_path / f"no-{name}.log"
+        cut.write_text("\n".join(ln for ln in lines if int(ln.split()[2][:3], 16) != drop) + "\n")
+        res = analyze_log(cut, load_config())
+        got, sources = res.report["shifts"], res.report["metrics_report"]["sources"]
+        assert len(got) == len(want["shifts"]), name
+        for a, b in zip(got, want["shifts"], strict=True):
+            assert (a["from"], a["to"]) == (b["from"], b["to"]), name
+            assert abs(a["t_start"] - b["t_start"]) <= 0.020, name
+        if name == "TRANS_SPEEDS":
+            assert sources["t_end"] == "tcu_phase"
+            assert "cl1_locked" not in res.trace
+            for a in got:
+                assert a["t_end"] == pytest.approx(_t_leave(res.trace, a["t_start"]), abs=1e-6)
+                assert a["completed"]
+        else:
+            assert sources["t_end"] == "clutch_lock"
+            assert "cl1_capacity_est_nm" not in res.trace
+            for a, b in zip(got, want["shifts"], strict=True):
+                # without the capacity a shaft at engine speed is taken as locked even while
+                # the clutch cannot hold it, and the off-going release is not seen: the lock
+                # can only come earlier than with the roller positions
+                assert a["t_start"] < a["t_end"] <= b["t_end"] + T_END_TOLERANCE_S + 1e-6, b
+
+
 # --------------------------------------------------------------------------- messy logs
 
 
