@@ -24,6 +24,7 @@ from tcu.safety.monitors import (
     TORQUE_ANSWER_MARGIN_FRACTION,
     TORQUE_ANSWER_MARGIN_NM,
     TORQUE_ANSWER_TIME_S,
+    expected_air_gain,
 )
 from tcu.signals import DriveMode, Phase
 
@@ -91,7 +92,8 @@ def observable_from(f: Fault, trace: dict, t0: float, cfg: dict) -> float | None
     - roller stuck: the roller is more than 4 mm from where a healthy actuator following
       the command at its rate would be.
     - torque reduction ignored: the start of the first reduction request that the engine
-      does not answer (by the monitor's margin) for the monitor's 80 ms and the DTC's set
+      does not answer (by the monitor's margin, against the request or, for a slow one, the
+      request through the monitor's air-path lag) for the monitor's 80 ms and the DTC's set
       cycles after it; a shorter one cannot be told from a slow engine.
     - every other kind (frames, bus, friction): at injection.
     """
@@ -133,8 +135,24 @@ def observable_from(f: Fault, trace: dict, t0: float, cfg: dict) -> float | None
         mode = np.asarray(trace["torque_req_mode"], float) == 1
         req = np.asarray(trace["torque_req_nm"], float)
         eng = np.asarray(trace["engine_torque_nm"], float)
+        # (a trace rebuilt from a bus log without the column: every request taken as fast)
+        fast = np.asarray(trace.get("torque_req_fast", np.ones(len(t))), float) == 1
+        # what the engine should give: the request (fast), or the request through the air
+        # path's lag from the torque at the start of the request (slow), as the monitor has it
+        expected = req.copy()
+        e = 0.0
+        for k in range(len(t)):
+            if not mode[k]:
+                continue
+            if k == 0 or not mode[k - 1]:
+                e = eng[k]
+            if fast[k]:
+                e = req[k]
+            else:
+                e += (req[k] - e) * expected_air_gain(t[k] - t[k - 1] if k else 0.0)
+                expected[k] = max(e, req[k])
         margin = np.maximum(TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * np.abs(req))
-        unanswered = mode & (eng > req + margin)
+        unanswered = mode & (eng > expected + margin)
         cycle_s = cfg["tcu"]["cycle_ms"] / 1000.0
         need = TORQUE_ANSWER_TIME_S + _NAME["engine.torque_reduction"].set_cycles * cycle_s
         shows = np.zeros(len(t), dtype=bool)

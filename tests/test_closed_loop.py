@@ -29,9 +29,12 @@ POWER_ON_DOWN = "power_on_downshift"
 def _run(name: str, overrides: list[str] | None = None) -> dict:
     cfg = load_config(overrides=overrides or [])
     scenario = load_scenario(name)
-    result = LockstepRunner(cfg, scenario).run(scenario.duration_s)
+    runner = LockstepRunner(cfg, scenario)
+    result = runner.run(scenario.duration_s)
     trace = {k: np.asarray(v, dtype=float) for k, v in result.trace.items()}
-    return {"trace": trace, "report": compute_report(trace)}
+    events = runner.controller.supervisor.events
+    dtcs = sorted({e.name for e in events if e.kind == "test_failed"})
+    return {"trace": trace, "report": compute_report(trace), "dtcs": dtcs}
 
 
 @pytest.fixture(scope="module")
@@ -49,6 +52,18 @@ def _shifts(runs, name, kind=None):
 
 def _worst(shifts, key):
     return max((s[key] for s in shifts if s[key] is not None), default=0.0)
+
+
+# --- diagnostics -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("name", SCENARIOS)
+def test_clean_scenario_sets_no_dtc(runs, name):
+    assert runs[name]["dtcs"] == []
+
+
+def test_clean_wltc_sets_no_dtc():
+    assert _run("wltc")["dtcs"] == []
 
 
 # --- estimator -------------------------------------------------------------------------

@@ -157,3 +157,64 @@ def test_each_fault_gets_its_own_reaction_not_an_earlier_faults():
     # detection, it is not the LIMP_EVEN that was there when it was injected
     assert second["reaction"] != "limp home: LIMP_EVEN", second
     assert second["t_detected"] is not None and second["reaction_latency_s"] > 0.0, second
+
+
+def _failed(runner) -> set[str]:
+    return {e.name for e in runner.controller.supervisor.events if e.kind == "test_failed"}
+
+
+@pytest.mark.parametrize("moment", list(MOMENTS))
+def test_plant_silent_sets_only_the_frame_timeouts(moment):
+    """Every plant frame lost: the engine torque is unknown meanwhile, and after it the
+    engine revs free with the clutches open and is reined in by the slow (air-path) rev
+    limiter; neither is an unanswered torque reduction. Only the root cause is stored."""
+    t0 = MOMENTS[moment]
+    fault = parse_fault(f"plant_silent@{t0}-{t0 + 0.5}", set(CODEC.messages), SIGNALS)
+    runner = LockstepRunner(load_config(), load_scenario("wot"))
+    runner.faults = FaultInjector([fault], runner.codec)
+    runner.run(t0 + 5.0)
+    assert _failed(runner) == {
+        "engine_frame_timeout",
+        "chassis_frame_timeout",
+        "transmission_frame_timeout",
+    }
+
+
+def test_critical_temperature_sets_only_the_thermal_dtcs():
+    """A 320 °C launch up a 15 % grade: the clutches forced open, the car rolls back with the
+    pedal down and the rev limiter asks the engine (air path) to come down; the engine does,
+    at its air path's pace. Only the over-temperature DTCs are stored."""
+    cfg = load_config(
+        overrides=[
+            *("plant.clutch.initial_temp_c=320", "tcu.thermal.housing_temp_c=60"),
+            *("road.grade_pct=15", "vehicle.mass_kg=2400"),
+        ]
+    )
+    runner = LockstepRunner(cfg, load_scenario("hill"))
+    runner.controller.thermal.temp_c = [320.0, 320.0]
+    runner.run(20.0)
+    assert _failed(runner) == {
+        "cl1_over_temperature_warning",
+        "cl2_over_temperature_warning",
+        "cl1_over_temperature_critical",
+        "cl2_over_temperature_critical",
+    }
+
+
+def test_ignored_slow_reduction_is_still_detected_within_its_bound():
+    """The same hot launch with the engine ignoring requests: the rev limiter's slow request
+    is not answered at the air path's pace either, and that is detected within the bound."""
+    cfg = load_config(
+        overrides=[
+            *("plant.clutch.initial_temp_c=320", "tcu.thermal.housing_temp_c=60"),
+            *("road.grade_pct=15", "vehicle.mass_kg=2400"),
+        ]
+    )
+    runner = LockstepRunner(cfg, load_scenario("hill"))
+    runner.controller.thermal.temp_c = [320.0, 320.0]
+    fault = parse_fault("torque_reduction_ignored@1.0", set(CODEC.messages), SIGNALS)
+    runner.faults = FaultInjector([fault], runner.codec)
+    res = runner.run(8.0)
+    entry = fault_entries([fault], runner.controller.supervisor.events, res.trace, cfg)[0]
+    assert entry["dtc"] == "P1740-92", entry
+    assert entry["reaction_latency_s"] <= entry["reaction_bound_s"] + 1e-9, entry

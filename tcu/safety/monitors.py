@@ -5,6 +5,8 @@ controller's reactions use the debounced state.
 
 from __future__ import annotations
 
+import math
+
 from tcu.signals import Phase, TcuInputs, TcuOutputs
 from tcu.vehicle_model import RAD_S_PER_RPM, VehicleModel, shaft_of
 
@@ -19,9 +21,13 @@ ROLLER_TOLERANCE_MM = 4.0
 SPEED_TOLERANCE_RPM = 150.0
 LOCKED_TOLERANCE_RPM = 80.0
 FLOOD_FRAMES_PER_CYCLE = 15
-# A torque reduction is answered when the engine torque is within max(25 Nm, 25 %) of the
-# request; the engine gets 80 ms to get there.
+# A torque reduction is answered when the engine torque is within max(25 Nm, 25 %) of what
+# the engine ECU's interface promises for the request; the engine gets 80 ms to get there. A
+# fast (spark) request promises the request itself; a slow (air-path) one, the request through
+# the throttle / manifold lag (150 ms first order on the engine data sheet; the monitor allows
+# twice that), from the torque the engine gave when the request began.
 TORQUE_ANSWER_TIME_S = 0.08
+TORQUE_ANSWER_AIR_TIME_CONSTANT_S = 0.3
 TORQUE_ANSWER_MARGIN_NM = 25.0
 TORQUE_ANSWER_MARGIN_FRACTION = 0.25
 _LINK_KINDS = ("timeout", "crc", "counter")
@@ -37,6 +43,11 @@ _THERMAL_KEYS = (
 )
 
 
+def expected_air_gain(dt: float) -> float:
+    """Share of the way to a slow (air-path) request the engine is expected to go in dt."""
+    return -math.expm1(-dt / TORQUE_ANSWER_AIR_TIME_CONSTANT_S) if dt > 0.0 else 0.0
+
+
 class SafetyMonitors:
     def __init__(
         self, model: VehicleModel, warn_c: float, critical_c: float, actuator_rate_mm_per_s: float
@@ -49,6 +60,7 @@ class SafetyMonitors:
         self.critical_c = critical_c
         self._unknown_seen = 0
         self._reduction_since: float | None = None
+        self._reduction_expected = 0.0  # what the engine should give now (slow request)
         self._gear_target_since: dict[int, tuple[int, float]] = {}
 
     def update(
@@ -100,21 +112,12 @@ class SafetyMonitors:
             f["gear.even_engagement"] = self._gear_mismatch(
                 1, prev.even_gear_target, inp.even_gear_engaged, t
             )
-        if prev is not None and inp.engine_valid:
-            limiting = prev.torque_req_mode == 1
-            if limiting and self._reduction_since is None:
-                self._reduction_since = t
-            if not limiting:
-                self._reduction_since = None
-            answered = inp.engine_torque_nm <= prev.torque_req_nm + max(
-                TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * abs(prev.torque_req_nm)
-            )
-            f["engine.torque_reduction"] = bool(
-                limiting
-                and self._reduction_since is not None
-                and t - self._reduction_since > TORQUE_ANSWER_TIME_S
-                and not answered
-            )
+        if prev is None or not inp.engine_valid:
+            # The engine's torque is unknown: no verdict (the DTC neither sets nor heals),
+            # and a request is judged afresh, from its 80 ms on, once it is known again.
+            self._reduction_since = None
+        else:
+            self._torque_reduction(inp, prev, t, dt, f)
         if inp.engine_valid and inp.wheel_valid:
             f["driver.pedal_brake"] = inp.pedal_pct > 25.0 and inp.brake_pct > 25.0
         for i in (0, 1):
@@ -122,6 +125,33 @@ class SafetyMonitors:
             f[warn_key] = temps_c[i] > self.warn_c
             f[critical_key] = temps_c[i] > self.critical_c
         return f
+
+    def _torque_reduction(
+        self, inp: TcuInputs, prev: TcuOutputs, t: float, dt: float, f: dict[str, bool]
+    ) -> None:
+        if prev.torque_req_mode != 1:
+            self._reduction_since = None
+            f["engine.torque_reduction"] = False
+            return
+        req = prev.torque_req_nm
+        if self._reduction_since is None:
+            self._reduction_since = t
+            self._reduction_expected = inp.engine_torque_nm
+        expected = req
+        if not prev.torque_req_fast:
+            e = self._reduction_expected
+            e += (req - e) * expected_air_gain(dt)
+            self._reduction_expected = e
+            if e > req:
+                expected = e
+        else:
+            self._reduction_expected = req
+        answered = inp.engine_torque_nm <= expected + max(
+            TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * abs(req)
+        )
+        f["engine.torque_reduction"] = (
+            t - self._reduction_since > TORQUE_ANSWER_TIME_S and not answered
+        )
 
     def _speed_checks(self, inp: TcuInputs, f: dict[str, bool], locked_clutch: int | None) -> None:
         m = self.model
