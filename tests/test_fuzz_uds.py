@@ -224,12 +224,14 @@ def test_random_uds_frames_never_crash_unlock_or_malform(extended, seq):
             step((_plant_frames(counters) if c["plant"] else []) + c["diag"])
             assert _calibration(node) == before
             assert node._cal_written == {}
-        # Still serving: flow control for any answer it is sending, then TesterPresent.
+        # Still serving: TesterPresent, and flow control (continue to send) every cycle for
+        # the answers to the random requests still queued before its answer (one at a time).
         served = len(check.messages)
-        step(_plant_frames(counters) + [(PHYSICAL_REQUEST_ID, _pad(b"\x30\x00\x00", True))])
+        flow = (PHYSICAL_REQUEST_ID, _pad(b"\x30\x00\x00", True))
+        step(_plant_frames(counters) + [flow])
         step(_plant_frames(counters) + [(PHYSICAL_REQUEST_ID, _pad(b"\x02\x3e\x00", True))])
-        for _ in range(3):
-            step(_plant_frames(counters))
+        for _ in range(8):
+            step(_plant_frames(counters) + [flow])
         assert b"\x7e\x00" in check.messages[served:], check.messages[served:]
         assert _calibration(node) == before
     finally:
