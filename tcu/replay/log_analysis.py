@@ -62,6 +62,7 @@ TRACE_SIGNALS: dict[str, tuple[str, str]] = {
     "even_gear_target": ("TCU_ACTUATOR_CMD", "EvenGearTarget"),
     "torque_req_mode": ("TCU_TORQUE_REQ", "TorqueReqMode"),
     "torque_req_nm": ("TCU_TORQUE_REQ", "TorqueRequest"),
+    "torque_req_fast": ("TCU_TORQUE_REQ", "TorqueReqFast"),
     "gear": ("TCU_STATUS", "CurrentGear"),
     "target_gear": ("TCU_STATUS", "TargetGear"),
     "tcu_phase": ("TCU_STATUS", "ShiftPhase"),
