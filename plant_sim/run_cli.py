@@ -17,6 +17,7 @@ from __future__ import annotations
 import csv
 import itertools
 import json
+import math
 import signal
 import sys
 import threading
@@ -334,7 +335,8 @@ def register(sub) -> None:
         "--phase-ms",
         type=float,
         metavar="MS",
-        help="with --wait-tcu: start the plant's cycle MS ms after the first TCU frame, which "
+        help="with --wait-tcu: start the plant's cycle MS ms after the TCU sends in its cycle "
+        "(its frames of a steady cycle, a few cycles after its first), which "
         "sets where in the TCU's cycle the plant's frames arrive (both cycles run on the "
         "same period without drift, so the phase holds for the run). Plant frames that "
         "arrive just as the TCU reads its inputs are read in this cycle or the next as "
@@ -390,7 +392,12 @@ def run(args) -> int:
                     file=sys.stderr,
                 )
             elif args.phase_ms is not None:
-                start_at = first + args.phase_ms / 1000.0
+                cycle_s = node.cycle_s
+                anchor = _tcu_cycle_anchor(bus, first, cycle_s, stopped)
+                start_at = anchor + args.phase_ms / 1000.0
+                now = time.monotonic()
+                if start_at < now:  # a whole number of cycles later: the same phase
+                    start_at += math.ceil((now - start_at) / cycle_s) * cycle_s
         duration = args.duration if args.duration is not None else scenario.duration_s
         summary = node.run(duration, start_at)
     finally:
@@ -419,6 +426,26 @@ def _wait_for_first_frame(bus: can.BusABC, timeout_s: float, stopped: list) -> f
         if bus.recv(min(left, 0.1)) is not None:
             return time.monotonic()
     return None
+
+
+def _tcu_cycle_anchor(bus: can.BusABC, first: float, cycle_s: float, stopped: list) -> float:
+    """When the TCU sends in its steady cycles: the arrival of the first frame of the last
+    burst seen within ANCHOR_CYCLES cycles after its first frame. A TCU sends its frames
+    together at the end of each cycle; its first cycle (start-up: first calls, cold caches,
+    10-25 ms in UML) sends late, so the first frame alone says little about its cycle."""
+    times = [first]
+    end = first + ANCHOR_CYCLES * cycle_s
+    while not stopped:
+        left = end - time.monotonic()
+        if left <= 0:
+            break
+        if bus.recv(left) is not None:
+            times.append(time.monotonic())
+    bursts = [b for a, b in zip(times, times[1:], strict=False) if b - a > 0.5 * cycle_s]
+    return bursts[-1] if bursts else first
+
+
+ANCHOR_CYCLES = 3.5
 
 
 def _finite(d: dict) -> dict:

@@ -201,9 +201,10 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
     #    its read of stdin returns): 0.6-4 ms on an idle machine, up to 8 ms when the host is
     #    busy, different from run to run (measured). A replay whose frames straddled the TCU's
     #    read cannot be compared with the live run (its inputs differ by a cycle), so it is
-    #    repeated, at most RUN_ATTEMPTS times (like the live run); every attempt's phases
-    #    are printed.
+    #    repeated, at most RUN_ATTEMPTS times (like the live run), each aimed so that the
+    #    last one's median would have fallen mid-cycle; every attempt's phases are printed.
     rec = read_candump(plant_only)
+    aim_ms = AIM_MS
     feeder = tmp_path / "feed_canplayer.py"
     feeder.write_text(FEEDER)
     for attempt in range(1, RUN_ATTEMPTS + 1):
@@ -214,7 +215,7 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
                 candump -L vcan0 > {replay_dump} & C=$!
                 {py} -c '{TCU}' run -i socketcan -c vcan0 --duration 14 --log {replayed} \\
                     --stats-json {stats} & T=$!
-                {py} {feeder} {plant_only} {AIM_MS / 1e3:.4f} | canplayer vcan0=vcan0
+                {py} {feeder} {plant_only} {aim_ms / 1e3:.4f} | canplayer vcan0=vcan0
                 CP=$?
                 wait $T; R=$?
                 sleep 0.2; kill $C
@@ -240,12 +241,14 @@ def test_canplayer_replay_of_a_live_plant_drives_tcu_as_live(tmp_path):
         rep_phase = plant_phase_ms(read_candump(replay_dump), plant_ids)
         print(
             f"replayed plant frames after the TCU's send, p1/p50/p99/max ms: "
-            f"{_pcts(rep_phase)} (canplayer started {AIM_MS:.2f} ms after a send)"
+            f"{_pcts(rep_phase)} (canplayer started {aim_ms:.2f} ms after a send)"
         )
         # canplayer more than 50 ms off the recording (it oversleeps on a busy host), or a
         # skipped TCU cycle: this replay's inputs are not the live run's; repeat it.
         if _between_reads(rep_phase) and max_skew < 0.050 and rep_overruns == 0:
             break
+        # canplayer's own lateness this time: aim the next replay so its median lands mid-cycle
+        aim_ms = float(np.clip((aim_ms + 5.0 - np.median(rep_phase)) % 10.0, 0.5, 9.0))
     else:
         pytest.fail(
             f"in {RUN_ATTEMPTS} replays canplayer's frames straddled the TCU's read, were "
