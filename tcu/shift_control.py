@@ -17,6 +17,7 @@ from tcu.control_limits import (
     COMMAND_FRAME_S,
     clutch_of,
 )
+from tcu.flare_catch import catch_gain, landing_limit
 from tcu.pid import Pid
 from tcu.shift_profiles import (
     closing_quintic,
@@ -164,19 +165,6 @@ class ShiftControl:
         self._select_oncoming(inp, self.shift, t)
         self._set_phase(Phase.SHIFT_PREP, t)
 
-    @staticmethod
-    def _catch_gain(te: float, limit: float, spark_in: float, a0: float, rate: float, t0: float):
-        """Angular momentum (Nms) the engine still gains in a catch until its acceleration is
-        zero: its torque ``te`` until the spark limit ``limit`` acts (in ``spark_in`` s), less
-        the off-going clutch torque, ``a0`` until ``t0`` and then rising at ``rate`` up to the
-        limit (where the engine stops gaining)."""
-        if a0 >= limit:
-            return max(te - a0, 0.0) * spark_in if te > a0 else 0.0
-        t_end = t0 + (limit - a0) / rate
-        clutch = a0 * t_end + 0.5 * rate * (t_end - t0) ** 2
-        engine = te * min(spark_in, t_end) + limit * max(t_end - spark_in, 0.0)
-        return max(engine - clutch, 0.0)
-
     def _flare_catch(
         self, inp: TcuInputs, s: Shift, off: int, t: float, goal: float, n_e: float, torque: float
     ) -> float:
@@ -186,7 +174,7 @@ class ShiftControl:
         (a limit on the engine torque, acting catch_spark_lead_s after it is asked for, not
         felt at the output while the clutches slip) and the off-going clutch, its torque
         rising at catch_rate_nm_s (its command leading it by catch_lead_s) up to that limit,
-        where the engine's acceleration is zero (_catch_gain). The catch starts when, started
+        where the engine's acceleration is zero (tcu/flare_catch.py). The catch starts when, started
         a cycle later, it would take the engine past the goal even with the spark at its
         deepest (the torque phase's reduced torque); under way the limit is set each cycle
         to the one that lands the engine on the goal (the spark is the fine control: an
@@ -211,7 +199,7 @@ class ShiftControl:
         d_s = cd.catch_spark_lead_s + 0.5 * (frame - dt)
         if s.catch_nm is None:
             a0 = max(acting, 0.0)
-            gain = self._catch_gain(te, te_red, d_s + frame, a0, rate, lag + frame)
+            gain = catch_gain(te, te_red, d_s + frame, a0, rate, lag + frame)
             if self.engine_rpm_rate <= 0.0 or left > gain:
                 # past the designed release the engine flares on all its torque
                 return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
@@ -219,19 +207,7 @@ class ShiftControl:
             s.catch_t = t
             s.red_frac = 1.0
         a0 = max(acting, s.catch_nm - rate * lag, 0.0)  # the clutch torque acting now
-        lo, hi = te_red, max(t_drv, te_red)
-        if self._catch_gain(te, lo, d_s, a0, rate, 0.0) >= left:
-            limit = lo
-        elif self._catch_gain(te, hi, d_s, a0, rate, 0.0) <= left:
-            limit = hi
-        else:
-            for _ in range(10):
-                mid = 0.5 * (lo + hi)
-                if self._catch_gain(te, mid, d_s, a0, rate, 0.0) < left:
-                    lo = mid
-                else:
-                    hi = mid
-            limit = 0.5 * (lo + hi)
+        limit = landing_limit(te, te_red, max(t_drv, te_red), d_s, a0, rate, left)
         self.torque_req = (1, limit, True)
         s.catch_full_nm = limit
         cmd = s.catch_nm

@@ -196,7 +196,7 @@ def test_power_on_downshift_flare_small(runs, name):
 
 @pytest.mark.xfail(
     strict=False,
-    reason="6-3 kickdowns take 0.54-0.65 s (target 0.6; demo 0.65, kickdown 0.54 and 0.65; "
+    reason="6-3 kickdowns take 0.55-0.65 s (target 0.6; demo 0.65, kickdown 0.55 and 0.63; "
     "6-5 and 5-4 take 0.37 and 0.43 s), the 3rd gear pre-selected from the pedal and the "
     "flare's end planned: demo's 0.65 s are 0.05 s until the release (off-going roller at "
     "245 mm/s) lets the engine go, 0.40 s of flare on the engine's 146-193 Nm (I·Δω/T_e), "
