@@ -24,7 +24,7 @@ from tcu.safety.monitors import (
     TORQUE_ANSWER_MARGIN_FRACTION,
     TORQUE_ANSWER_MARGIN_NM,
     TORQUE_ANSWER_TIME_S,
-    expected_air_gain,
+    expected_answer,
 )
 from tcu.signals import DriveMode, Phase
 
@@ -146,11 +146,8 @@ def observable_from(f: Fault, trace: dict, t0: float, cfg: dict) -> float | None
                 continue
             if k == 0 or not mode[k - 1]:
                 e = eng[k]
-            if fast[k]:
-                e = req[k]
-            else:
-                e += (req[k] - e) * expected_air_gain(t[k] - t[k - 1] if k else 0.0)
-                expected[k] = max(e, req[k])
+            dt_k = t[k] - t[k - 1] if k else 0.0
+            e, expected[k] = expected_answer(e, req[k], bool(fast[k]), dt_k)
         margin = np.maximum(TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * np.abs(req))
         unanswered = mode & (eng > expected + margin)
         cycle_s = cfg["tcu"]["cycle_ms"] / 1000.0

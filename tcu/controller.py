@@ -368,7 +368,7 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
                 return
             if desired == g or clutch_of(desired) == clutch_of(g):
                 desired = g
-        kick = inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal
+        kick = self.schedule.kickdown_asked(inp.kickdown, inp.pedal_pct)
         recent = t - self.t_last_shift < cal["min_gear_time_s"]
         # The pedal going down fast towards the kickdown point: its gear on the idle shaft.
         kd = None if manual else self._kickdown_preselect(inp, t, g)

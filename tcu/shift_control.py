@@ -113,8 +113,7 @@ class ShiftControl:
     def _begin_shift(self, inp: TcuInputs, t: float, g: int, desired: int) -> None:
         step_to = desired
         if clutch_of(desired) == clutch_of(g):
-            kick = inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal
-            if desired < g and kick:
+            if desired < g and self.schedule.kickdown_asked(inp.kickdown, inp.pedal_pct):
                 # Skip kickdown onto the same shaft (6→4): one gear further down, on the
                 # other shaft, in one shift rather than a chain through the gear between.
                 step_to = self.schedule.kickdown_step(g, desired, inp.vehicle_speed_kph)
@@ -599,7 +598,7 @@ class ShiftControl:
         elif s.kind == ShiftType.POWER_ON_DOWNSHIFT:
             # The engine's own torque flares it: the off-going clutch keeps what is left.
             expect = t_drv
-            if inp.kickdown or inp.pedal_pct >= self.schedule.kickdown_pedal:
+            if self.schedule.kickdown_asked(inp.kickdown, inp.pedal_pct):
                 # The engine is still spooling up: expect most of its nominal full-load
                 # torque at the middle of the flare.
                 mid = 0.5 * (inp.engine_speed_rpm + goal)

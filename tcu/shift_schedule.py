@@ -32,11 +32,15 @@ class ShiftSchedule:
         """Speed below which gear -> gear-1 is requested."""
         return self.upshift_kph(gear - 1, pedal_pct) - _interp(self.pedal, self.hyst, pedal_pct)
 
+    def kickdown_asked(self, kickdown: bool, pedal_pct: float) -> bool:
+        """The driver asks for a kickdown: the switch, or the pedal at the kickdown point."""
+        return kickdown or pedal_pct >= self.kickdown_pedal
+
     def automatic(self, gear: int, speed_kph: float, pedal_pct: float, kickdown: bool) -> int:
         """Desired gear in D."""
         if gear < 1:
             return 1
-        if kickdown or pedal_pct >= self.kickdown_pedal:
+        if self.kickdown_asked(kickdown, pedal_pct):
             # Lowest gear whose engine speed stays below the kickdown target.
             for g in range(1, gear):
                 if self.shaft_rpm_at(g, speed_kph) < self.kickdown_rpm:

@@ -48,6 +48,17 @@ def expected_air_gain(dt: float) -> float:
     return -math.expm1(-dt / TORQUE_ANSWER_AIR_TIME_CONSTANT_S) if dt > 0.0 else 0.0
 
 
+def expected_answer(lagged: float, req: float, fast: bool, dt: float) -> tuple[float, float]:
+    """One step of what the engine should give for a torque reduction request: (the slow
+    request's lagged value, carried to the next step; the torque expected now). A fast
+    (spark) request promises the request itself; a slow (air-path) one, the request through
+    the air-path lag from ``lagged``, never below the request."""
+    if fast:
+        return req, req
+    lagged += (req - lagged) * expected_air_gain(dt)
+    return lagged, max(lagged, req)
+
+
 class SafetyMonitors:
     def __init__(
         self, model: VehicleModel, warn_c: float, critical_c: float, actuator_rate_mm_per_s: float
@@ -137,15 +148,9 @@ class SafetyMonitors:
         if self._reduction_since is None:
             self._reduction_since = t
             self._reduction_expected = inp.engine_torque_nm
-        expected = req
-        if not prev.torque_req_fast:
-            e = self._reduction_expected
-            e += (req - e) * expected_air_gain(dt)
-            self._reduction_expected = e
-            if e > req:
-                expected = e
-        else:
-            self._reduction_expected = req
+        self._reduction_expected, expected = expected_answer(
+            self._reduction_expected, req, prev.torque_req_fast, dt
+        )
         answered = inp.engine_torque_nm <= expected + max(
             TORQUE_ANSWER_MARGIN_NM, TORQUE_ANSWER_MARGIN_FRACTION * abs(req)
         )
