@@ -63,13 +63,10 @@ class Shift:
     t_start: float
     t_phase: float = 0.0
     driver_torque_nm: float = 0.0
-    n_from_start: float = 0.0
     off_torque_start_nm: float = 0.0
     on_torque_start_nm: float = 0.0
-    lock_count: int = 0
     tp_length: float = 0.1  # torque phase length (s)
     length: float = 0.3  # inertia phase length (s)
-    slip0_rad: float = 0.0  # speed to bridge in the inertia phase (rad/s)
     alpha: float = 0.0  # share of the inertia torque taken by spark retard (0: none)
     spark_nm: float = 0.0  # power-on upshift: flat-topped spark-retard depth (Nm)
     bump_nm: float = 0.0  # power-on upshift: peak of the oncoming clutch's half-sine bump (Nm)
@@ -98,7 +95,6 @@ class Shift:
     selected: bool = True  # oncoming gear commanded (a power-on downshift may hold it back)
     preselected: bool = False  # oncoming gear already commanded on its shaft at the decision
     catch_nm: float | None = None  # power-on downshift: off-going torque catching the flare
-    catch_t: float = 0.0  # ... since then
     catch_full_nm: float = 0.0  # ... up to this (the engine torque cut back by the spark)
     tp_slip0_rpm: float | None = None  # power-on downshift: slip at the start of the hand-over
 
@@ -203,7 +199,6 @@ class ShiftControl:
                 # past the designed release the engine flares on all its torque
                 return torque if s.tau_eff < cd.flare_round_start * s.length else 0.0
             s.catch_nm = max(self.clutches.commanded_torque(off), 0.0)
-            s.catch_t = t
             s.red_frac = 1.0
         a0 = max(acting, s.catch_nm - rate * lag, 0.0)  # the clutch torque acting now
         limit = landing_limit(te, te_red, max(t_drv, te_red), d_s, a0, rate, left)
@@ -299,7 +294,6 @@ class ShiftControl:
         assert s is not None
         off, on = clutch_of(s.from_gear), clutch_of(s.to_gear)
         n_e = inp.engine_speed_rpm
-        n_from = self._shaft_rpm(inp, s.from_gear)
         n_to = self._shaft_rpm(inp, s.to_gear)
         te = inp.engine_torque_nm
         tau = t - self.t_phase
@@ -340,7 +334,6 @@ class ShiftControl:
             )
             if can_go and ready:
                 s.driver_torque_nm = te
-                s.n_from_start = n_from
                 # Torque the off-going clutch carries now (estimator, Eq. 8.39).
                 carried = self.last_estimate[off]
                 if s.kind in (ShiftType.POWER_ON_UPSHIFT, ShiftType.POWER_ON_DOWNSHIFT):
@@ -575,7 +568,6 @@ class ShiftControl:
         if s.kind == ShiftType.POWER_ON_UPSHIFT:
             s.n_off0 = inp.engine_speed_rpm - self._shaft_rpm(inp, s.to_gear)  # slip to close
         slip0 = abs(inp.engine_speed_rpm - goal) * RAD_S_PER_RPM
-        s.slip0_rad = slip0
         inertia = self.engine_inertia * slip0  # Nms to move into or out of the engine
         t_drv = max(s.driver_torque_nm, 0.0)
         s.alpha = 0.0
