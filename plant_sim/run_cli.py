@@ -428,6 +428,9 @@ def _wait_for_first_frame(bus: can.BusABC, timeout_s: float, stopped: list) -> f
     return None
 
 
+ANCHOR_CYCLES = 3.5
+
+
 def _tcu_cycle_anchor(bus: can.BusABC, first: float, cycle_s: float, stopped: list) -> float:
     """When the TCU sends in its steady cycles: the arrival of the first frame of the last
     burst seen within ANCHOR_CYCLES cycles after its first frame. A TCU sends its frames
@@ -443,9 +446,6 @@ def _tcu_cycle_anchor(bus: can.BusABC, first: float, cycle_s: float, stopped: li
             times.append(time.monotonic())
     bursts = [b for a, b in zip(times, times[1:], strict=False) if b - a > 0.5 * cycle_s]
     return bursts[-1] if bursts else first
-
-
-ANCHOR_CYCLES = 3.5
 
 
 def _finite(d: dict) -> dict:

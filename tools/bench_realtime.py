@@ -94,7 +94,7 @@ def bench_native(cycle_ms: float, duration: float, rt_priority: int | None) -> d
     cfg = load_config(overrides=[f"tcu.cycle_ms={cycle_ms}"])
     with tempfile.TemporaryDirectory() as tmp:
         wj = Path(tmp) / "idle.json"
-        witness = subprocess.Popen(witness_cmd(cycle_ms, duration, rt_priority, wj), cwd=ROOT)
+        witness = subprocess.Popen(witness_cmd(duration, rt_priority, wj), cwd=ROOT)
         res = run_realtime_closed_loop(
             cfg, "demo", duration, plant_cycle_ms=cycle_ms, rt_priority=rt_priority
         )
@@ -133,12 +133,12 @@ IDLE_LOOP = (
 )
 
 
-def witness_cmd(cycle_ms: float, duration: float, rt_priority: int | None, out: Path) -> list:
+def witness_cmd(duration: float, rt_priority: int | None, out: Path) -> list:
     return [
         sys.executable,
         "-c",
         IDLE_LOOP,
-        str(min(cycle_ms, WITNESS_PERIOD_MS) / 1000.0),
+        str(WITNESS_PERIOD_MS / 1000.0),
         str(duration),
         str(rt_priority or 0),
         str(out),
@@ -149,7 +149,6 @@ def witness_cmd(cycle_ms: float, duration: float, rt_priority: int | None, out: 
 def shared_stalls(node: dict, idle: dict | None, margin_s: float = 0.001) -> tuple[int, int]:
     """(late cycles that overran, how many of them overlap a late wake-up of the idle loop
     running beside the node on the same clock). A stall both share is the machine's."""
-
     events = [e for e in node.get("late_events", []) if e[3] > 0]
     if idle is None:
         return len(events), 0
@@ -182,7 +181,7 @@ def bench_uml(
     plant = "import sys; from plant_sim.cli import main; sys.exit(main(sys.argv[1:]))"
     with tempfile.TemporaryDirectory() as tmp:
         tj, pj, wj = Path(tmp) / "tcu.json", Path(tmp) / "plant.json", Path(tmp) / "idle.json"
-        witness = shlex.join(witness_cmd(cycle_ms, duration, rt_priority, wj))
+        witness = shlex.join(witness_cmd(duration, rt_priority, wj))
         script = textwrap.dedent(
             f"""
             cd {ROOT}
@@ -275,7 +274,7 @@ def main(argv=None) -> int:
             for node in ("tcu", "plant"):
                 print(row(label, c, node, r[node]))
             if r["idle"] is not None:
-                print(row(label, min(c, WITNESS_PERIOD_MS), "idle", r["idle"]))
+                print(row(label, WITNESS_PERIOD_MS, "idle", r["idle"]))
             shares = []
             for node in ("tcu", "plant"):
                 n, shared = shared_stalls(r[node], r["idle"])

@@ -94,15 +94,13 @@ class CycleStats:
         self.sleeps = 0
         self.wall_s = 0.0
         self.rt_policy = "SCHED_OTHER"
-        # Late cycles (woken more than half a period late, or overrun): monotonic deadline,
-        # lateness, compute time (s) and the deadlines skipped; the first MAX_LATE_EVENTS
-        # only. Other processes' events on the same clock can be matched against them.
+        # Late cycles (woken later than the executive's late threshold, or overrun):
+        # monotonic deadline, lateness, compute time (s) and the deadlines skipped; the first
+        # MAX_LATE_EVENTS only. Other processes' events on the same clock can be matched.
         self.late_events: list[tuple[float, float, float, int]] = []
         self.t0 = math.nan  # monotonic time of cycle 0's deadline, set by the executive
-        # Cycle 0 is the start-up cycle (first calls of every path it takes, cold caches, in
-        # UML page faults that are host signal round trips: 10-25 ms there). Its compute
-        # time is kept here, not in the statistics, and the deadlines it ran past are
-        # skipped as usual but not counted as overruns.
+        # Cycle 0, the start-up cycle (module docstring): its compute time, and the
+        # deadlines it ran past (skipped, not counted as overruns).
         self.first_cycle_s = 0.0
         self.startup_skipped = 0
 
