@@ -319,6 +319,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.torque_target[i] = hold if hold >= cur else max(hold, cur - 400.0 * dt)
         self.torque_target[1 - i] = 0.0
         cal = self.cal.schedule
+        # (foot off and braking: a lower gear is judged on the speed it would be engaged at)
+        v_end = v + min(self.estimator.vehicle_accel_mps2, 0.0) * 3.6 * cal["coast_shift_s"]
         if g in (1, 2, -1) and inp.pedal_pct < 2.0 and abs(v) < cal["coast_open_kph"]:
             self._set_phase(Phase.COAST_OPEN, t)
             return
@@ -351,8 +353,15 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         else:
             self.manual_request = 0
             desired = self.schedule.automatic(g, v, inp.pedal_pct, inp.kickdown)
-            if inp.pedal_pct < 2.0 and desired < g and v < cal["coast_downshift_min_kph"]:
-                desired = g
+            if (
+                inp.pedal_pct < 2.0
+                and desired < g
+                and (
+                    v < cal["coast_downshift_min_kph"]
+                    or self.model.shaft_rpm_at(desired, v_end) < cal["coast_open_rpm"] + 150.0
+                )
+            ):
+                desired = g  # not into a gear that would be let go as it engages
         if self.deg.mode in (DriveMode.LIMP_ODD, DriveMode.LIMP_EVEN) and desired != g:
             desired = self._allowed(desired, up=desired > g)
             if (

@@ -962,7 +962,9 @@ class ShiftControl:
                 s.catch_nm >= s.catch_full_nm - 2.0 or self.engine_rpm_rate < 300.0
             )
             ready = caught if s.catch_nm is not None else x > 0.6 and settled
-            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) and ready
+            # (a caught engine just short of the oncoming shaft is over it as soon as the
+            # off-going clutch lets go: its hand-over need not wait for the last few rpm)
+            near = n_e >= n_to * (1.0 + 0.5 * (flare - 1.0)) - cd.handover_slip_rpm and ready
             near = near or x > 1.6
             if near and self._engaged(inp, s.to_gear):
                 s.off_torque_start_nm = torque
