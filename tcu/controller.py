@@ -358,7 +358,7 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
                 and desired < g
                 and (
                     v < cal["coast_downshift_min_kph"]
-                    or self.model.shaft_rpm_at(desired, v_end) < cal["coast_open_rpm"] + 150.0
+                    or self.model.shaft_rpm_at(desired, v_end) < cal["coast_open_rpm"]
                 )
             ):
                 desired = g  # not into a gear that would be let go as it engages
@@ -403,7 +403,10 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
             mid = 0.5 * (
                 self.schedule.upshift_kph(g, pedal) + self.schedule.downshift_kph(g, pedal)
             )
-            nxt = g + 1 if v >= mid else g - 1
+            # (not a lower gear the schedule would only take on a kickdown: after one, the
+            # idle shaft would spin near the redline in it and the next upshift wait for its gear)
+            low_rpm = self.model.shaft_rpm_at(g - 1, v)
+            nxt = g + 1 if v >= mid or low_rpm > cal["downshift_target_rpm"] else g - 1
         if kd is not None:
             nxt = kd
         if self.deg.gear_allowed(nxt):

@@ -358,7 +358,7 @@ def test_analyze_shift_and_launch_ends_match_the_sim(full_run):
         "cl2": "cl2_capacity_est_nm",
     }
     got = rep["shifts"]
-    assert len(want["shifts"]) >= 6
+    assert len(want["shifts"]) >= 5  # wot: 5 power-on upshifts (then it brakes to a stop)
     assert len(got) == len(want["shifts"])
     for a, b in zip(got, want["shifts"], strict=True):
         what = f"{b['from']}->{b['to']} at {b['t_start']:.2f} s"
