@@ -154,6 +154,10 @@ class ClutchTorqueEstimator:
         # Slopes of engine speed, vehicle speed, output speed and both shaft speeds, all
         # sampled at the same instants: one bank of five least-squares slope filters.
         self.slopes = SlopeBank(n, 5)
+        # The engine torque over the same window: a slope is the derivative at the window's
+        # middle, and the torque it is balanced against must be taken there too (else a
+        # spark step reads as a clutch-torque step of its size for half a window).
+        self._engine_torque = deque(maxlen=n)
         self.use_accelerometer = use_accelerometer
         self.grade_force_n = 0.0
         self.output_torque_nm = 0.0  # estimated torque into the output from the gears
@@ -188,7 +192,10 @@ class ClutchTorqueEstimator:
                 shaft_rpm[1] * RAD_S_PER_RPM,
             ),
         )
-        engine_side = engine_torque_nm - self.engine_inertia * w_e_dot
+        te_window = self._engine_torque
+        te_window.append(engine_torque_nm)
+        te_mid = sum(te_window) / len(te_window)
+        engine_side = te_mid - self.engine_inertia * w_e_dot
         v = vehicle_speed_kph / 3.6
         self.vehicle_accel_mps2 = dvdt
         if self.use_accelerometer:

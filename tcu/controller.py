@@ -491,6 +491,7 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
             inp.engine_speed_rpm - inp.shaft2_speed_rpm,
         )
         gears = (inp.odd_gear_engaged, inp.even_gear_engaged)
+        braking = inp.brake_switch or inp.brake_pct > 0.2
         if inputs_ok:
             est = self.estimator.update(
                 t,
@@ -504,9 +505,11 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
                 slip,
                 inp.engine_torque_nm,
                 inp.engine_speed_rpm,
-                inp.brake_switch or inp.brake_pct > 0.2,
+                braking,
             )
-            trusted = est.case in ("single", "both_slipping")
+            # (learning only from the vehicle side, seed §8.5.3: braking, the estimate is the
+            # engine-side balance, which carries the engine ECU's torque error into μ)
+            trusted = est.case in ("single", "both_slipping") and not braking
             self.adapt.update(0, est.cl1_nm, k[0], slip[0], trusted and gears[0] != 0)
             self.adapt.update(1, est.cl2_nm, k[1], slip[1], trusted and gears[1] != 0)
             self.last_estimate = (est.cl1_nm, est.cl2_nm)
