@@ -245,6 +245,19 @@ def test_adaptation_learns_low_friction(runs):
         assert rel.max() < 0.15, (k, rel.max())
 
 
+@pytest.mark.parametrize("name", [n for n in SCENARIOS if n != "creep"] + ["demo_mu075"])
+def test_adaptation_ends_near_the_true_friction(runs, name):
+    # Learning must not drift where the estimate is weak: braking (the engine-side balance
+    # carries the engine ECU's torque error), low torque (road-load error), a spark step.
+    # (before: hill CL1 ended 16 % high, reverse CL2 10 %, demo CL2 7.6 % after a coast upshift)
+    tr = runs[name]["trace"]
+    mu_nominal = load_config()["clutch"]["mu_nominal"]
+    for k in (1, 2):
+        learned = tr[f"mu_corr{k}"][-1] * mu_nominal
+        true = tr[f"mu{k}"][-1]
+        assert abs(learned - true) / true < 0.04, (name, k, learned, true)
+
+
 def test_low_friction_upshifts_from_the_4th_shift(runs):
     ups = _shifts(runs, "demo_mu075", POWER_ON_UP)[:5]
     later = ups[3:]  # 4-5, 5-6
