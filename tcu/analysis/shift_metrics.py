@@ -87,8 +87,9 @@ Launch: every maximal run of phases CREEP (1) / LAUNCH (2) that contains LAUNCH 
 It starts at the run's first sample if the run begins in CREEP with the vehicle stationary
 (``|vehicle_speed_kph| <= 1.0``; unknown speed counts as not stationary), otherwise at the first
 LAUNCH sample. A run that is only CREEP (creeping until the clutch locks without the TCU entering
-LAUNCH) is not a launch. The launch clutch is that of ``target_gear`` (else ``gear``, else the
-engaged ``odd_gear``/``even_gear``) at the first LAUNCH sample, CL1 by default. ``t_end``: the
+LAUNCH) is not a launch. The launch clutch is that of the first non-zero ``target_gear`` (else
+``gear``) in the run from its first LAUNCH sample (the TCU may name it a cycle later), else of the
+engaged ``odd_gear``/``even_gear`` there, CL1 by default. ``t_end``: the
 first sample where the launch clutch is locked (same "must be seen unlocked first" rule), searched
 up to ``min(run end + 1.0 s, next launch start)``, where "run end" is the first sample after the
 CREEP/LAUNCH run; if it never locks, ``t_end`` = run end and ``completed = False``. Without lock
@@ -605,12 +606,15 @@ def _detect_shifts(sig: _Signals) -> list[dict]:
 # --- launches ------------------------------------------------------------------------------
 
 
-def _launch_clutch(sig: _Signals, i: int) -> tuple[int, int]:
+def _launch_clutch(sig: _Signals, i: int, end: int) -> tuple[int, int]:
     tr = sig.tr
     for name in ("target_gear", "gear"):
         col = tr.get_int(name)
-        if col is not None and col[i] != 0:
-            gear = int(col[i])
+        # (the TCU may name its launch gear a cycle after it enters LAUNCH: from standstill
+        # the idle shafts' gears decide nothing, rolling they can be any)
+        nonzero = np.flatnonzero(col[i:end] != 0) if col is not None else []
+        if len(nonzero):
+            gear = int(col[i + nonzero[0]])
             return gear, clutch_of_gear(gear)
     if sig.odd_gear is not None and sig.odd_gear[i] != 0:
         return int(sig.odd_gear[i]), 1
@@ -655,7 +659,7 @@ def _detect_launches(sig: _Signals) -> list[dict]:
             and abs(sig.speed_kph[rs]) <= STATIONARY_KPH
         )
         s = rs if (phase[rs] == CREEP and stationary) else first_launch
-        gear, clutch = _launch_clutch(sig, first_launch)
+        gear, clutch = _launch_clutch(sig, first_launch, re)
         i_leave = min(re, n - 1)
         search_end = float(t[i_leave]) + LOCK_TIMEOUT_S
         if k + 1 < len(runs):
