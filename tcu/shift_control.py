@@ -552,6 +552,10 @@ class ShiftControl:
         if s.kind == ShiftType.POWER_OFF_DOWNSHIFT:
             # The faster oncoming shaft can take the engine's drag torque over directly.
             self.torque_target[on] = x * t_in
+            # The blip of the inertia phase to come starts here, its lead ahead of it.
+            rise = self._gear_rpm(inp, s.to_gear) - inp.engine_speed_rpm
+            inertia = self.engine_inertia * abs(rise) * RAD_S_PER_RPM
+            self._blip(s, tau - s.tp_length, self._blip_phase_length(inertia), rise)
         else:
             self.torque_target[on] = 0.0  # a coast upshift releases first
         self.torque_target[off] = (1.0 - x) * (t_in * 1.1 + 5.0)
@@ -602,14 +606,33 @@ class ShiftControl:
                 cd.offgoing_kp_nm_per_rpm, cd.offgoing_ki_nm_per_rpms, 0.0, cu.pid_integral_limit_nm
             )
         elif s.kind == ShiftType.POWER_OFF_DOWNSHIFT:
-            avail = cd.blip_share * 0.6 * self.engine_max_nm
-            length = 0.5 * math.pi * inertia / max(avail, 1.0)
-            s.length = min(max(length, cu.power_off_inertia_phase_s), 0.5)
+            s.length = self._blip_phase_length(inertia)
             self.pid = Pid(cu.pid_kp, cu.pid_ki, 0.0, cu.pid_integral_limit_nm)
         else:
             s.length = cu.power_off_inertia_phase_s
             self.pid = Pid(cu.pid_kp, cu.pid_ki, 0.0, cu.pid_integral_limit_nm)
         self._set_phase(Phase.INERTIA_PHASE, t)
+
+    def _blip_phase_length(self, inertia_nms: float) -> float:
+        """Inertia phase of a power-off downshift: long enough for the throttle blip, at most
+        0.5 s (the engine's angular momentum to gain over what the blip can give)."""
+        cu, cd = self.cal.upshift, self.cal.downshift
+        avail = cd.blip_share * 0.6 * self.engine_max_nm
+        length = 0.5 * math.pi * inertia_nms / max(avail, 1.0)
+        return min(max(length, cu.power_off_inertia_phase_s), 0.5)
+
+    def _blip(self, s: Shift, tau: float, length: float, rise_rpm: float) -> None:
+        """Throttle blip of a power-off downshift (slow path, asked for blip_lead_s ahead of
+        the trajectory for the air path's lag): blip_share of the engine's inertia torque
+        along the designed rise at ``tau`` into the inertia phase of ``length``."""
+        cd = self.cal.downshift
+        xa = (tau + cd.blip_lead_s) / length
+        if xa <= 0.0:
+            return
+        blip = cd.blip_share * self.engine_inertia * rise_rpm * RAD_S_PER_RPM
+        blip *= smooth_step_rate(xa) / length
+        if blip > 5.0:
+            self.torque_req = (2, min(blip, self.engine_max_nm), False)
 
     def _plan_upshift_inertia(
         self,
@@ -904,11 +927,7 @@ class ShiftControl:
         elif kind == ShiftType.POWER_OFF_DOWNSHIFT:
             # Throttle blip (slow path, requested ahead by the air lag) supplies most of the
             # inertia torque of the engine's rise; the oncoming clutch the rest.
-            xa = (tau + cd.blip_lead_s) / length
-            rate_a = (goal - n_from - s.n_off0) * RAD_S_PER_RPM * prof_rate(xa) / length
-            blip = cd.blip_share * self.engine_inertia * rate_a
-            if blip > 5.0:
-                self.torque_req = (2, min(blip, self.engine_max_nm), False)
+            self._blip(s, tau, length, goal - n_from - s.n_off0)
             t_eng, sigma, ctl = te, -1.0, on
             if n_e > n_to + 20.0:
                 sigma = 1.0  # a tip-in flared the engine past the oncoming shaft: catch it
