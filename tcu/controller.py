@@ -132,6 +132,9 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.kickdown_gear: int | None = None  # predicted kickdown gear (pre-selected)
         self.kickdown_gear_t = 0.0  # when it was last predicted
         self.launch_close_len = 0.5
+        self.launch_close_q: tuple | None = None  # an active closing's quintic coefficients
+        # rolling engagement with the engine below the shaft: ("pull", t0, slip0 rpm, length s)
+        self.launch_roll: tuple | None = None
         # Monitoring, DTCs and the degraded mode they call for (tcu/safety/).
         self.supervisor = SafetySupervisor(
             self.model, th.warn_c, th.critical_c, cal.actuator_rate_mm_per_s

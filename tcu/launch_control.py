@@ -3,11 +3,13 @@ a designed engine-speed trajectory; creep at idle with the brake released."""
 
 from __future__ import annotations
 
+import math
+
 from tcu.control_limits import (
     LIMP_MAX_RPM,
     clutch_of,
 )
-from tcu.shift_profiles import smooth_step, smooth_step_rate
+from tcu.shift_profiles import closing_quintic, quintic, smooth_step, smooth_step_rate
 from tcu.signals import Phase, TcuInputs
 from tcu.vehicle_model import RAD_S_PER_RPM
 
@@ -68,6 +70,12 @@ class LaunchControl:
                 target = c.creep_torque_nm
                 if n_e < c.stall_guard_rpm:
                     target *= 0.5
+                if slip > 0.0:
+                    # Near lock the clutch carries little more than the engine gives, so the
+                    # engine is not pulled below idle and meets the shaft without deceleration
+                    # (locked at -1700 rpm/s, 39 Nm of its inertia went into the driveline).
+                    close = self.engine_inertia * slip * RAD_S_PER_RPM / c.creep_close_s
+                    target = min(target, max(inp.engine_torque_nm, 0.0) + close + 5.0)
                 cur = self.torque_target[i]
                 self.torque_target[i] = (
                     min(cur + c.creep_ramp_nm_per_s * dt, target)
@@ -77,6 +85,8 @@ class LaunchControl:
                 return
         if self.launch_lock_t is not None:
             self._launch_lockup(inp, t)
+            return
+        if self.launch_roll is not None and self._rolling_engagement(inp, t, dt, i, slip):
             return
         # LAUNCH: engine speed follows a reference that closes the slip over time.
         if inp.pedal_pct < 2.0 and abs(inp.vehicle_speed_kph) < 6.0:
@@ -102,11 +112,27 @@ class LaunchControl:
             self.launch_close_t = t
             self.launch_slip0 = max(slip, 1.0)
             self.launch_close_len = max(2.0 * self.launch_slip0 / max(acc_s, 1.0), 0.15)
+            self.launch_close_q = None
+        elif self.launch_close_t is None and tau > rise + c.hold_max_s and slip > c.lock_slip_rpm:
+            # The vehicle gains speed too slowly for the shaft to catch the engine up soon
+            # (light pedal): the clutch brings the engine down to it, the slip closing as a
+            # quintic from its present rate (the held engine: the shaft's), so the clutch
+            # torque rises and falls back smoothly by the engine's deceleration torque.
+            self.launch_close_t = t
+            self.launch_slip0 = slip
+            self.launch_close_len = max(t_close, slip / c.active_close_rpm_per_s)
+            v0 = -acc_s * self.launch_close_len / slip
+            self.launch_close_q = closing_quintic(v0, 0.0)
         if self.launch_close_t is not None:
             length = self.launch_close_len
             u = min((t - self.launch_close_t) / length, 1.0)
-            n_ref = n_s + self.launch_slip0 * (1.0 - u) ** 2
-            n_ref_rate = acc_s - 2.0 * self.launch_slip0 * (1.0 - u) / length
+            if self.launch_close_q is not None:
+                q, dq, _ = quintic(self.launch_close_q, u)
+                n_ref = n_s + self.launch_slip0 * q
+                n_ref_rate = acc_s + self.launch_slip0 * dq / length
+            else:
+                n_ref = n_s + self.launch_slip0 * (1.0 - u) ** 2
+                n_ref_rate = acc_s - 2.0 * self.launch_slip0 * (1.0 - u) / length
         else:
             n_ref, n_ref_rate = max(n_up, n_s), up_rate
         tau_close = 0.0 if self.launch_close_t is None else t - self.launch_close_t
@@ -148,8 +174,49 @@ class LaunchControl:
         self.launch_pid.reset()
         self.launch_n0 = inp.engine_speed_rpm
         self.launch_close_t = None
+        self.launch_close_q = None
         self.launch_acc = 0.0
+        self.launch_roll = None
+        c = self.cal.launch
+        slip = inp.engine_speed_rpm - self._shaft_rpm(inp, self.launch_gear)
+        if slip < -c.roll_slip_rpm:
+            # Rolling, the engine slower than its gear's shaft: it is brought up to it along
+            # a designed slip trajectory (its torque and, where short, the clutch's pull).
+            inertia = self.engine_inertia * -slip * RAD_S_PER_RPM
+            length = 0.5 * math.pi * inertia / c.roll_torque_nm
+            length = min(max(length, c.roll_min_s), c.roll_max_s)
+            self.launch_roll = ("pull", t, slip, length)
         self._set_phase(Phase.LAUNCH, t)
+
+    def _rolling_engagement(self, inp: TcuInputs, t: float, dt: float, i: int, slip: float):
+        """Engagement while rolling with the engine below the gear's shaft (after rolling
+        open at low speed): the slip closes as a cosine to a little above zero, the clutch
+        pulling the engine up only by what its own torque lacks (the car feels that pull), so
+        that the engine goes over the shaft speed with the clutch nearly open; the launch
+        takes it on from there (False). Locked at the crossing, an engine accelerating on the
+        driver's torque stopped against the clutch (a jolt of that torque); a clutch still
+        pulling there reversed its torque."""
+        c = self.cal.launch
+        _, t0, slip0, length = self.launch_roll
+        u = (t - t0) / length
+        if slip > c.lock_slip_rpm or u > 2.0:
+            self.launch_roll = None
+            self.launch_n0 = inp.engine_speed_rpm
+            self.t_phase = t  # (the launch proper: its engine rise starts here)
+            return False
+        m = self.model
+        g = self.launch_gear
+        acc_s = self.estimator.vehicle_accel_mps2 * m.overall_ratio(g) / m.tyre_radius_m
+        span = c.roll_end_slip_rpm - slip0
+        n_ref = self._shaft_rpm(inp, g) + slip0 + span * smooth_step(u)
+        rate_ref = acc_s + span * smooth_step_rate(u) / length * RAD_S_PER_RPM
+        behind = max(n_ref - inp.engine_speed_rpm, 0.0)
+        pull = self.engine_inertia * rate_ref - inp.engine_torque_nm
+        pull = min(max(pull + c.slip_kp_nm_per_rpm * behind, 0.0), c.roll_torque_nm + 40.0)
+        cur = self.torque_target[i]
+        step = c.torque_rate_nm_per_s * dt
+        self.torque_target[i] = min(max(pull, cur - 4.0 * step), cur + step)
+        return True
 
     def _start_lockup(self, t: float, gear: int) -> None:
         self.gear = gear
@@ -163,4 +230,7 @@ class LaunchControl:
         if t - self.launch_lock_t >= self.cal.upshift.lockup_s:
             self.launch_lock_t = None
             self.t_last_shift = t
+            self.last_shift_up = (
+                True  # (the idle shaft then keeps its gear a while, as after an upshift)
+            )
             self._set_phase(Phase.LOCKED, t)
