@@ -62,8 +62,27 @@ def test_clean_scenario_sets_no_dtc(runs, name):
     assert runs[name]["dtcs"] == []
 
 
-def test_clean_wltc_sets_no_dtc():
-    assert _run("wltc")["dtcs"] == []
+@pytest.fixture(scope="module")
+def wltc() -> dict:
+    return _run("wltc")
+
+
+def test_clean_wltc_sets_no_dtc(wltc):
+    assert wltc["dtcs"] == []
+
+
+def test_wltc_launches_and_rolling_engagements(wltc):
+    # 8 launches from standstill (light pedal) and 12 re-engagements in 2nd while rolling at
+    # 11-16 km/h with the engine at idle, below the shaft. Before: the rolling ones locked as
+    # the engine crossed the shaft speed (11.5-23.1 m/s³), light-pedal launches slipped
+    # 3.8-5.9 s waiting for the shaft, a creep locked with the engine at -1700 rpm/s (15.4).
+    launches = wltc["report"]["launches"]
+    assert len(launches) == 20
+    assert sum(la["gear"] == 2 for la in launches) >= 10
+    for la in launches:
+        assert la["completed"] and not la["stalled"], la
+        assert la["peak_jerk_mps3"] <= 10.0, la
+        assert la["duration_s"] <= 4.0, la
 
 
 # --- estimator -------------------------------------------------------------------------

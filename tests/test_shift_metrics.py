@@ -324,6 +324,21 @@ def test_rolling_creep_launch_starts_at_launch_entry():
     assert la["t_start"] == pytest.approx(1.5)
 
 
+def test_rolling_launch_in_2nd_named_a_cycle_late():
+    # Rolling off in 2nd: the TCU enters LAUNCH with gear 0 and names 2nd a cycle later,
+    # 3rd still engaged on the odd shaft; CL2 locks. (It was taken for CL1: never completed.)
+    tr = launch_trace(creep_speed_kph=12.0)
+    t = tr["t_s"]
+    tr["odd_gear"][:] = 3
+    tr["gear"][:] = np.where(t < 1.51 - 1e-9, 0, 2)
+    tr["target_gear"][:] = tr["gear"]
+    tr["cl1_locked"][:] = 0
+    tr["cl2_locked"][t >= 2.6 - 1e-9] = 1
+    la = sm.compute_report(tr)["launches"][0]
+    assert la["gear"] == 2
+    assert la["completed"] is True and la["t_end"] == pytest.approx(2.6)
+
+
 def test_creep_only_is_not_a_launch():
     tr = launch_trace()
     tr["tcu_phase"][tr["tcu_phase"] == sm.LAUNCH] = sm.CREEP
