@@ -126,7 +126,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.launch_close_t: float | None = None
         self.launch_slip0 = 0.0
         self.launch_acc = 0.0
-        self.last_shift_up = False
+        # after this shift (and a launch), the idle shaft keeps its gear preselect_delay_s
+        self.hold_idle_shaft = False
         self.presel_wait_since: float | None = None
         self.pending_gear: int | None = None
         self.kickdown_gear: int | None = None  # predicted kickdown gear (pre-selected)
@@ -395,7 +396,7 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.pending_gear = None
         # Pre-select the predicted next gear on the idle shaft, once the driveline has
         # settled after a shift: the synchroniser's reaction torque on the output is felt.
-        if t - self.t_last_shift < cal["preselect_delay_s"] and self.last_shift_up:
+        if t - self.t_last_shift < cal["preselect_delay_s"] and self.hold_idle_shaft:
             return
         pedal = inp.pedal_pct
         if g == 1:

@@ -32,7 +32,11 @@ class LaunchControl:
             lower_ok = self.model.shaft_rpm_at(g - 1, v) < LIMP_MAX_RPM if g > 1 else False
             g = self._allowed(g, up=not lower_ok)
             other = g + 1 if g < 6 else g - 1
-            self._preselect(g, other)
+            # (rolled open just after a shift: its synchroniser waits as in a gear, unless the
+            # driver asks for drive again)
+            recent = t - self.t_last_shift < self.cal.schedule["preselect_delay_s"]
+            if not (recent and self.hold_idle_shaft) or inp.pedal_pct > 3.0:
+                self._preselect(g, other)
         self.launch_gear = g
         self.gear = 0
         if abs(v) < 1.0:
@@ -230,7 +234,5 @@ class LaunchControl:
         if t - self.launch_lock_t >= self.cal.upshift.lockup_s:
             self.launch_lock_t = None
             self.t_last_shift = t
-            self.last_shift_up = (
-                True  # (the idle shaft then keeps its gear a while, as after an upshift)
-            )
+            self.hold_idle_shaft = True
             self._set_phase(Phase.LOCKED, t)
