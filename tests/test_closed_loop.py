@@ -215,12 +215,13 @@ def test_power_on_downshift_flare_small(runs, name):
 
 @pytest.mark.xfail(
     strict=False,
-    reason="6-3 kickdowns take 0.55-0.65 s (target 0.6; demo 0.65, kickdown 0.55 and 0.63; "
-    "6-5 and 5-4 take 0.37 and 0.43 s), the 3rd gear pre-selected from the pedal and the "
+    reason="6-3 kickdowns take 0.53-0.65 s (target 0.6; demo 0.65, kickdown 0.53 and 0.62; "
+    "6-5 and 5-4 take 0.36 and 0.41 s), the 3rd gear pre-selected from the pedal and the "
     "flare's end planned: demo's 0.65 s are 0.05 s until the release (off-going roller at "
-    "245 mm/s) lets the engine go, 0.40 s of flare on the engine's 146-193 Nm (I·Δω/T_e), "
-    "0.09 s catching it (67 Nm at the roller's pace, spark at its floor) and 0.11 s of "
-    "hand-over (the off-going roller from 20 mm to zero and its servo lag)",
+    "245 mm/s) lets the engine go, 0.41 s of flare on the engine's 146-193 Nm (I·Δω/T_e), "
+    "0.08 s catching it (65 Nm at the roller's pace, spark at its floor) and 0.11 s of "
+    "hand-over (the off-going roller from 20 mm to zero and its servo lag); each near its "
+    "bound for this catch (README, Results)",
 )
 def test_kickdown_duration(runs):
     downs = _shifts(runs, "demo", POWER_ON_DOWN) + _shifts(runs, "kickdown", POWER_ON_DOWN)
