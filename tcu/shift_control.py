@@ -97,6 +97,7 @@ class Shift:
     catch_nm: float | None = None  # power-on downshift: off-going torque catching the flare
     catch_full_nm: float = 0.0  # ... up to this (the engine torque cut back by the spark)
     tp_slip0_rpm: float | None = None  # power-on downshift: slip at the start of the hand-over
+    kickdown: bool = False  # asked for by the kickdown (switch or pedal at its point)
 
     @property
     def up(self) -> bool:
@@ -155,6 +156,7 @@ class ShiftControl:
         preselected = self.gear_target[clutch_of(step_to)] == step_to
         self.kickdown_gear = None  # (a prediction is for the gear driven in now)
         self.shift = Shift(g, step_to, desired, kind, t, pedal_start_pct=inp.pedal_pct)
+        self.shift.kickdown = self.schedule.kickdown_asked(inp.kickdown, inp.pedal_pct)
         self.shift.preselected = preselected
         self.shift.selected = kind != ShiftType.POWER_ON_DOWNSHIFT or self._engaged(inp, step_to)
         self._select_oncoming(inp, self.shift, t)
@@ -971,6 +973,14 @@ class ShiftControl:
             s.n_to_prev_rpm = n_sync
             if self._engaged(inp, s.to_gear) and not capped:
                 torque = self._flare_catch(inp, s, off, t, goal, n_e_now, torque)
+            if not s.kickdown and s.catch_nm is None:
+                # Not a kickdown: the off-going clutch lets go of the wheels no faster than
+                # the upshift's torque-phase jerk at this pedal (its full roller rate gave
+                # wltc's part-load 4-3s 10.8-11.3 m/s³).
+                m = self.model
+                j = self._shift_jerk(cu.torque_phase_jerk_mps3)
+                fall = j * m.mass_kg * m.tyre_radius_m / abs(m.overall_ratio(s.from_gear))
+                torque = max(torque, self.torque_target[off] - fall * dt)
         self.torque_target[ctl] = torque
         self.torque_target[on if ctl == off else off] = 0.0
         if down_on:
