@@ -216,7 +216,7 @@ def test_power_on_downshift_flare_small(runs, name):
 @pytest.mark.xfail(
     strict=False,
     reason="6-3 kickdowns take 0.53-0.65 s (target 0.6; demo 0.65, kickdown 0.53 and 0.62; "
-    "6-5 and 5-4 take 0.36 and 0.41 s), the 3rd gear pre-selected from the pedal and the "
+    "6-5 and 5-4 take 0.36 and 0.42 s), the 3rd gear pre-selected from the pedal and the "
     "flare's end planned: demo's 0.65 s are 0.05 s until the release (off-going roller at "
     "245 mm/s) lets the engine go, 0.41 s of flare on the engine's 146-193 Nm (I·Δω/T_e), "
     "0.08 s catching it (65 Nm at the roller's pace, spark at its floor) and 0.11 s of "
