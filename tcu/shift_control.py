@@ -98,6 +98,7 @@ class Shift:
     catch_full_nm: float = 0.0  # ... up to this (the engine torque cut back by the spark)
     tp_slip0_rpm: float | None = None  # power-on downshift: slip at the start of the hand-over
     kickdown: bool = False  # asked for by the kickdown (switch or pedal at its point)
+    tip_in: bool = False  # power-off downshift: a tip-in flared the engine past the oncoming shaft
 
     @property
     def up(self) -> bool:
@@ -907,9 +908,9 @@ class ShiftControl:
             w_des_dot = 0.0
         inertia_torque = self.engine_inertia * w_des_dot
         if s.closing is not None:
-            if inp.pedal_pct < 3.0 and te < 15.0:
+            if inp.pedal_pct < 3.0 and te < 15.0 and s.up:
                 s.kind = ShiftType.POWER_OFF_UPSHIFT  # foot off: it ends as a coast upshift
-            if s.kind == ShiftType.POWER_ON_UPSHIFT and s.closing_spark_gain > 0.0:
+            if (s.kind == ShiftType.POWER_ON_UPSHIFT or s.tip_in) and s.closing_spark_gain > 0.0:
                 self._closing_spark(s, tau, length)
             self._release_spark(s, te, dt)
             t_eng, sigma, ctl = te, 1.0, on
@@ -931,8 +932,22 @@ class ShiftControl:
             # inertia torque of the engine's rise; the oncoming clutch the rest.
             self._blip(s, tau, length, goal - n_from - s.n_off0)
             t_eng, sigma, ctl = te, -1.0, on
-            if n_e > n_to + 20.0:
-                sigma = 1.0  # a tip-in flared the engine past the oncoming shaft: catch it
+            tip = inp.pedal_pct > s.pedal_start_pct + cu.lift_pedal_pct
+            if n_e > n_to + 20.0 and tip and not s.tip_in:
+                # A tip-in flared the engine past the oncoming shaft: from here on it is a
+                # power-on upshift's closing (engine above the shaft, the driver asking for
+                # torque): the slip closes from its value and rate by the oncoming clutch and
+                # the spark (the catch that followed the blip's trajectory landed the engine
+                # decelerating at 2000 rpm/s: 18.9 m/s³ on wltc).
+                s.tip_in = True
+                shaft_rate = self.estimator.shaft_acc_rad_s2[on] / RAD_S_PER_RPM
+                if self._replan_closing(
+                    inp, s, t, n_e - n_to, self.engine_rpm_rate - shaft_rate, 0.0
+                ):
+                    self._inertia_phase(inp, s, off, on, t - self.t_phase, t, dt)
+                    return
+            if n_e > n_to + 20.0 or s.tip_in:
+                sigma = 1.0  # (the closing was refused: catch it on the trajectory)
         else:  # power-on downshift: off-going clutch lets the engine flare
             t_eng, sigma, ctl = te, 1.0, off
             # Near the end of the flare the spark retard of the torque phase starts already,
