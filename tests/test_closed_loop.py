@@ -71,6 +71,15 @@ def test_clean_wltc_sets_no_dtc(wltc):
     assert wltc["dtcs"] == []
 
 
+def test_wltc_shifts_within_13_mps3(wltc):
+    # 138 shifts: braking 4-3s had the next gear's synchroniser firing into their last 0.5 s
+    # (14-15 m/s³), a tip-in during a lift-foot 4-3 was caught on the blip's trajectory (18.9).
+    shifts = wltc["report"]["shifts"]
+    assert len(shifts) > 100
+    assert _worst(shifts, "peak_jerk_mps3") <= 13.0
+    assert _worst(shifts, "duration_s") <= 1.0
+
+
 def test_wltc_launches_and_rolling_engagements(wltc):
     # 8 launches from standstill (light pedal) and 12 re-engagements in 2nd while rolling at
     # 11-16 km/h with the engine at idle, below the shaft. Before: the rolling ones locked as
