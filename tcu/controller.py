@@ -126,16 +126,15 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.launch_close_t: float | None = None
         self.launch_slip0 = 0.0
         self.launch_acc = 0.0
-        # after this shift (and a launch), the idle shaft keeps its gear preselect_delay_s
-        self.hold_idle_shaft = False
+        self.hold_idle_shaft = False  # after the last shift: see _idle_shaft_held
         self.presel_wait_since: float | None = None
         self.pending_gear: int | None = None
         self.kickdown_gear: int | None = None  # predicted kickdown gear (pre-selected)
         self.kickdown_gear_t = 0.0  # when it was last predicted
         self.launch_close_len = 0.5
         self.launch_close_q: tuple | None = None  # an active closing's quintic coefficients
-        # rolling engagement with the engine below the shaft: ("pull", t0, slip0 rpm, length s)
-        self.launch_roll: tuple | None = None
+        # rolling engagement with the engine below the shaft: (t0, slip0 rpm, length s)
+        self.launch_roll: tuple[float, float, float] | None = None
         # Monitoring, DTCs and the degraded mode they call for (tcu/safety/).
         self.supervisor = SafetySupervisor(
             self.model, th.warn_c, th.critical_c, cal.actuator_rate_mm_per_s
@@ -172,6 +171,12 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
             self.launch_lock_t = None
             self.phase = phase
             self.t_phase = t
+
+    def _idle_shaft_held(self, t: float) -> bool:
+        """The idle shaft keeps its gear for preselect_delay_s after a shift (and a launch):
+        its synchroniser's reaction at the output would fall into the shift's end."""
+        recent = t - self.t_last_shift < self.cal.schedule["preselect_delay_s"]
+        return recent and self.hold_idle_shaft
 
     def _preselect(self, gear: int, other_gear: int | None = None) -> None:
         """Put ``gear`` on its shaft; optionally ``other_gear`` on the other one."""
@@ -323,8 +328,6 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.torque_target[i] = hold if hold >= cur else max(hold, cur - 400.0 * dt)
         self.torque_target[1 - i] = 0.0
         cal = self.cal.schedule
-        # (foot off and braking: a lower gear is judged on the speed it would be engaged at)
-        v_end = v + min(self.estimator.vehicle_accel_mps2, 0.0) * 3.6 * cal["coast_shift_s"]
         if g in (1, 2, -1) and inp.pedal_pct < 2.0 and abs(v) < cal["coast_open_kph"]:
             self._set_phase(Phase.COAST_OPEN, t)
             return
@@ -357,6 +360,8 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         else:
             self.manual_request = 0
             desired = self.schedule.automatic(g, v, inp.pedal_pct, inp.kickdown)
+            # (foot off and braking: a lower gear is judged on the speed it would be engaged at)
+            v_end = v + min(self.estimator.vehicle_accel_mps2, 0.0) * 3.6 * cal["coast_shift_s"]
             if (
                 inp.pedal_pct < 2.0
                 and desired < g
@@ -396,7 +401,7 @@ class Controller(LaunchControl, ShiftControl, DegradedDriving):
         self.pending_gear = None
         # Pre-select the predicted next gear on the idle shaft, once the driveline has
         # settled after a shift: the synchroniser's reaction torque on the output is felt.
-        if t - self.t_last_shift < cal["preselect_delay_s"] and self.hold_idle_shaft:
+        if self._idle_shaft_held(t):
             return
         pedal = inp.pedal_pct
         if g == 1:

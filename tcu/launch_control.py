@@ -34,8 +34,7 @@ class LaunchControl:
             other = g + 1 if g < 6 else g - 1
             # (rolled open just after a shift: its synchroniser waits as in a gear, unless the
             # driver asks for drive again)
-            recent = t - self.t_last_shift < self.cal.schedule["preselect_delay_s"]
-            if not (recent and self.hold_idle_shaft) or inp.pedal_pct > 3.0:
+            if not self._idle_shaft_held(t) or inp.pedal_pct > 3.0:
                 self._preselect(g, other)
         self.launch_gear = g
         self.gear = 0
@@ -116,7 +115,6 @@ class LaunchControl:
             self.launch_close_t = t
             self.launch_slip0 = max(slip, 1.0)
             self.launch_close_len = max(2.0 * self.launch_slip0 / max(acc_s, 1.0), 0.15)
-            self.launch_close_q = None
         elif self.launch_close_t is None and tau > rise + c.hold_max_s and slip > c.lock_slip_rpm:
             # The vehicle gains speed too slowly for the shaft to catch the engine up soon
             # (light pedal): the clutch brings the engine down to it, the slip closing as a
@@ -189,7 +187,7 @@ class LaunchControl:
             inertia = self.engine_inertia * -slip * RAD_S_PER_RPM
             length = 0.5 * math.pi * inertia / c.roll_torque_nm
             length = min(max(length, c.roll_min_s), c.roll_max_s)
-            self.launch_roll = ("pull", t, slip, length)
+            self.launch_roll = (t, slip, length)
         self._set_phase(Phase.LAUNCH, t)
 
     def _rolling_engagement(self, inp: TcuInputs, t: float, dt: float, i: int, slip: float):
@@ -201,7 +199,7 @@ class LaunchControl:
         driver's torque stopped against the clutch (a jolt of that torque); a clutch still
         pulling there reversed its torque."""
         c = self.cal.launch
-        _, t0, slip0, length = self.launch_roll
+        t0, slip0, length = self.launch_roll
         u = (t - t0) / length
         if slip > c.lock_slip_rpm or u > 2.0:
             self.launch_roll = None

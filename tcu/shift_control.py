@@ -946,8 +946,8 @@ class ShiftControl:
                 ):
                     self._inertia_phase(inp, s, off, on, t - self.t_phase, t, dt)
                     return
-            if n_e > n_to + 20.0 or s.tip_in:
-                sigma = 1.0  # (the closing was refused: catch it on the trajectory)
+            if n_e > n_to + 20.0:
+                sigma = 1.0  # flared past the oncoming shaft (not by a tip-in): catch it
         else:  # power-on downshift: off-going clutch lets the engine flare
             t_eng, sigma, ctl = te, 1.0, off
             # Near the end of the flare the spark retard of the torque phase starts already,
