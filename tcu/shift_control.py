@@ -463,8 +463,7 @@ class ShiftControl:
             # The output's jerk: the oncoming torque's rise through its gear less the
             # off-going's fall through its own, within handover_jerk_mps3.
             m = self.model
-            k_on = abs(m.overall_ratio(s.to_gear)) / (m.mass_kg * m.tyre_radius_m)
-            k_off = abs(m.overall_ratio(s.from_gear)) / (m.mass_kg * m.tyre_radius_m)
+            k_on, k_off = m.accel_per_nm(s.to_gear), m.accel_per_nm(s.from_gear)
             rise = (cd.handover_jerk_mps3 * dt + k_off * max(off_now - off_cap, 0.0)) / k_on
             self.torque_target[off] = 0.0
             self.torque_target[on] = min(max(total - off_cap, 0.0), self.torque_target[on] + rise)
@@ -657,8 +656,7 @@ class ShiftControl:
             r_max = spark_nm
         d = spark_start_s
         if length is None:
-            m = self.model
-            k = abs(m.overall_ratio(s.to_gear)) / (m.mass_kg * m.tyre_radius_m)  # m/s² per Nm
+            k = self.model.accel_per_nm(s.to_gear)
             c2 = 2.0 * self._shift_jerk(cu.inertia_jerk_mps3) / (math.pi**2 * k)
             c0 = r_max * (cu.spark_edge_s + d) + inertia
             length = (-r_max + math.sqrt(r_max * r_max + 4.0 * c2 * c0)) / (2.0 * c2)
@@ -710,7 +708,7 @@ class ShiftControl:
         when the gentlest such closing exceeds max_jerk_mps3."""
         cu = self.cal.upshift
         m = self.model
-        k = abs(m.overall_ratio(s.to_gear)) / (m.mass_kg * m.tyre_radius_m)  # m/s² per Nm
+        k = m.accel_per_nm(s.to_gear)
         jerk = interp(cu.jerk_pedal_pct, cu.inertia_jerk_mps3, s.pedal_start_pct)
         s0 = max(slip_rpm, 1.0)
         scale = k * self.engine_inertia * s0 * RAD_S_PER_RPM  # jerk per unit q'' / L²
@@ -992,9 +990,8 @@ class ShiftControl:
                 # Not a kickdown: the off-going clutch lets go of the wheels no faster than
                 # the upshift's torque-phase jerk at this pedal (its full roller rate gave
                 # wltc's part-load 4-3s 10.8-11.3 m/s³).
-                m = self.model
                 j = self._shift_jerk(cu.torque_phase_jerk_mps3)
-                fall = j * m.mass_kg * m.tyre_radius_m / abs(m.overall_ratio(s.from_gear))
+                fall = j / self.model.accel_per_nm(s.from_gear)
                 torque = max(torque, self.torque_target[off] - fall * dt)
         self.torque_target[ctl] = torque
         self.torque_target[on if ctl == off else off] = 0.0

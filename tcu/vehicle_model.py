@@ -60,6 +60,11 @@ class VehicleModel:
         fd = self.final_drive_2 if gear in (3, 4) else self.final_drive_1
         return self.ratios[gear - 1] * fd
 
+    def accel_per_nm(self, gear: int) -> float:
+        """Vehicle acceleration per Nm of clutch torque through ``gear`` (m/s² per Nm): the
+        output's jerk is this times the clutch torque's rate."""
+        return abs(self.overall_ratio(gear)) / (self.mass_kg * self.tyre_radius_m)
+
     def shaft_rpm_at(self, gear: int, vehicle_speed_kph: float) -> float:
         """Input-shaft speed of ``gear`` at a vehicle speed (magnitude, rpm)."""
         wheel_rad_s = vehicle_speed_kph / 3.6 / self.tyre_radius_m
